@@ -1,0 +1,601 @@
+//! The traversal policy: one vehicle's plan through one conflict zone.
+//!
+//! Given a vehicle's observed speed `v0` and its distance `x = d − z` to the
+//! zone entry, and the earliest entry time an order requires of it, the
+//! planner returns the plan of DESIGN.md ("The traversal policy"):
+//!
+//! - **approach**: the least-`∫u²dt` motion from `(0, v0)` to `(x, v_in)`,
+//!   either *direct* (acceleration linear in time, both end speeds fixed) or
+//!   *stop-and-go* (come to rest, wait, start again; each phase the
+//!   free-time optimum `v^{3/2}` linear in distance);
+//! - **crossing** at the constant speed `v_in` through the zone, so that
+//!   `t_out = t_in + (2z + L)/v_in`;
+//! - **entry time** `t_in = max(T_free, T_req)`, where `T_free` is the
+//!   vehicle's own energy-optimal pace.
+//!
+//! Two refinements make the policy a well-defined function that every agent
+//! computes identically and that the exact solver can rely on:
+//!
+//! 1. An entry that an order delays (`T_req > T_free`) is rounded up to the
+//!    entry-time grid (`Params::entry_time_quantum_s`); if the plan there is
+//!    infeasible (a bound, or the gap to a leader), the next grid points are
+//!    tried, up to `T_free + entry_search_horizon_s`. The candidate set is
+//!    fixed, so the first feasible entry never comes earlier when `T_req`
+//!    comes later.
+//! 2. At each candidate the cheaper branch is chosen *before* the gap to a
+//!    leader is checked, and a failed check rejects the candidate. So the
+//!    energy is a non-decreasing function of `T_req` (the direct branch's
+//!    energy grows with `T` up to `T_sg = 3x(√v0+√v_in)/(v0^{3/2}+v_in^{3/2})`,
+//!    where it meets the constant stop-and-go energy), and so is `t_out`.
+//!    Those two monotonicities are what make the dynamic program exact.
+//!
+//! The entry speed `v_in` is the clamp of the free-end optimum
+//! `(3x/T − v0)/2` into `[v_lo, v_hi]`: `v_lo` is `v_c`, lowered to what the
+//! vehicle can reach within `a_max` when it is slow and close; `v_hi` is
+//! `v_max`, lowered to the leader's entry speed so that a follower never
+//! closes in after the zone.
+
+use serde::{Deserialize, Serialize};
+
+use crate::trajectory::Trajectory;
+use crate::Params;
+
+/// Numerical slack for feasibility checks: bounds are met to within this.
+const TOL: f64 = 1e-9;
+
+/// One vehicle's view of one conflict zone at the observation time `t = 0`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Approach {
+    /// Distance (m) from the vehicle's front to the zone entry, `x = d − z`;
+    /// negative when the front is already inside the zone.
+    pub entry_m: f64,
+    /// Speed (m/s), in `[0, v_max]`.
+    pub speed_mps: f64,
+}
+
+/// Which shape a plan has.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PlanKind {
+    /// Acceleration linear in time all the way to the entry (includes
+    /// cruising, where it is zero).
+    Direct,
+    /// Brake to rest, wait, accelerate to the entry speed.
+    StopAndGo,
+    /// The front is already inside the zone: hold speed (or accelerate at
+    /// `a_max` to `v_c`) until the rear is out. Cannot wait.
+    InZone,
+}
+
+/// A vehicle's plan through one zone, with times relative to the
+/// observation time. `Copy` and allocation-free: the solver makes many;
+/// [`Plan::trajectory`] builds the segments when they are needed.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Plan {
+    /// The plan's shape.
+    pub kind: PlanKind,
+    /// Entry time (s); 0 for [`PlanKind::InZone`].
+    pub t_in: f64,
+    /// Time (s) at which the rear leaves the zone.
+    pub t_out: f64,
+    /// Speed (m/s) at the entry, held through the zone.
+    pub v_in: f64,
+    /// `∫u²dt` (m²/s³) from the observation time to `t_out`.
+    pub energy: f64,
+    /// Speed (m/s) at the observation time.
+    v0: f64,
+    /// Initial acceleration (m/s²) and jerk (m/s³) of the first piece.
+    a0: f64,
+    jerk0: f64,
+    /// Duration (s) of the first piece.
+    dur0: f64,
+    /// Duration (s) of the wait at rest (stop-and-go only).
+    wait: f64,
+    /// Duration (s) and jerk (m/s³) of the final acceleration from rest
+    /// (stop-and-go only).
+    dur2: f64,
+    jerk2: f64,
+    /// Route distance (m) where a stop-and-go plan rests.
+    rest_at: f64,
+}
+
+impl Plan {
+    /// The plan's motion from `t = 0`; after its pieces the vehicle holds
+    /// `v_in` (or its final speed) through the zone and beyond.
+    pub fn trajectory(&self) -> Trajectory {
+        let mut tr = Trajectory::new(self.v0);
+        tr.push(self.dur0, self.a0, self.jerk0);
+        if self.kind == PlanKind::StopAndGo {
+            tr.push(self.wait, 0.0, 0.0);
+            tr.push(self.dur2, 0.0, self.jerk2);
+        }
+        tr
+    }
+
+    /// Route distance (m) at which a stop-and-go plan rests.
+    pub fn rest_position_m(&self) -> Option<f64> {
+        (self.kind == PlanKind::StopAndGo).then_some(self.rest_at)
+    }
+
+    /// Acceleration (m/s²) the plan asks for at time `t` (s).
+    pub fn accel_at(&self, t: f64) -> f64 {
+        self.trajectory().at(t).a
+    }
+}
+
+/// The plan of a vehicle's leader on the same lane, as a constraint.
+#[derive(Clone, Copy, Debug)]
+pub struct Leader<'a> {
+    /// The leader's plan at the same zone.
+    pub plan: &'a Plan,
+    /// How far (m) the leader's front is ahead of the follower's front at
+    /// the observation time (`D_follower − D_leader`).
+    pub offset_m: f64,
+}
+
+/// A vehicle's own pace, free of any order.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FreeEntry {
+    /// `T_free` (s): entry time of the energy-optimal free approach; 0 when
+    /// the front is already inside the zone.
+    pub t_in: f64,
+    /// Lowest entry speed (m/s) the vehicle plans with: `v_c`, or what it
+    /// can reach by the entry when it is slow and close.
+    pub v_lo: f64,
+}
+
+/// Peak acceleration (m/s²) of the free-time profile from `v0` to `v1` over
+/// `x` (where it is largest: at the end, `u = (2/3)·B·√v` with
+/// `B = (v1^{3/2} − v0^{3/2})/x`).
+fn free_profile_peak(v0: f64, v1: f64, x: f64) -> f64 {
+    (2.0 / 3.0) * (v1.powf(1.5) - v0.powf(1.5)) * v1.sqrt() / x
+}
+
+/// Time (s) of the free-time profile from `v0` to `v1` over `x`.
+fn free_profile_time(v0: f64, v1: f64, x: f64) -> f64 {
+    let den = v1.powf(1.5) - v0.powf(1.5);
+    if den.abs() < 1e-12 {
+        x / v0.max(1e-12)
+    } else {
+        3.0 * x * (v1.sqrt() - v0.sqrt()) / den
+    }
+}
+
+/// The lowest entry speed for a vehicle at `(x, v0)`, no higher than `cap`.
+fn entry_speed_floor(x: f64, v0: f64, cap: f64, p: &Params) -> f64 {
+    let target = p.v_cross_mps.min(cap);
+    if v0 >= target || free_profile_peak(v0, target, x) <= p.a_max_mps2 {
+        return target;
+    }
+    // The peak grows with v1: bisect for the fastest reachable entry speed.
+    let (mut lo, mut hi) = (v0, target);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if free_profile_peak(v0, mid, x) <= p.a_max_mps2 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
+}
+
+/// `T_free` and the entry-speed floor of a vehicle.
+pub fn free_entry(a: &Approach, p: &Params) -> FreeEntry {
+    let (x, v0) = (a.entry_m, a.speed_mps);
+    if x <= 0.0 {
+        return FreeEntry {
+            t_in: 0.0,
+            v_lo: v0,
+        };
+    }
+    let v_lo = entry_speed_floor(x, v0, p.v_max_mps, p);
+    let t_in = if v0 >= v_lo {
+        x / v0
+    } else {
+        free_profile_time(v0, v_lo, x)
+    };
+    FreeEntry { t_in, v_lo }
+}
+
+/// The policy's plan for a vehicle that may enter no earlier than `t_req`
+/// (s; `-inf` when nothing precedes it), behind `leader` if it has one on
+/// its lane. `None` when no feasible plan exists: the front is inside the
+/// zone but the order makes it wait, or nothing on the entry grid up to
+/// the search horizon satisfies the bounds and the gap to the leader.
+pub fn plan(a: &Approach, t_req: f64, leader: Option<Leader<'_>>, p: &Params) -> Option<Plan> {
+    let (x, v0) = (a.entry_m, a.speed_mps);
+    let occ = p.occupancy_m();
+    let mut t_req = t_req;
+    if let Some(l) = leader {
+        t_req = t_req.max(l.plan.t_in + p.follow_headway_s);
+    }
+    if x <= 0.0 {
+        return (t_req <= TOL).then(|| in_zone_plan(x, v0, occ, p));
+    }
+    let free = free_entry(a, p);
+    let v_hi = leader.map_or(p.v_max_mps, |l| l.plan.v_in.min(p.v_max_mps));
+    let v_lo = free.v_lo.min(v_hi);
+    let gap_req = leader.map(|l| p.gap_min_m.min(l.offset_m - p.length_m));
+    // A follower may not rest closer to its leader's resting place than the gap.
+    let rest_cap = leader
+        .and_then(|l| {
+            l.plan
+                .rest_position_m()
+                .map(|r| r + l.offset_m - p.length_m - gap_req.unwrap_or(0.0))
+        })
+        .unwrap_or(f64::INFINITY);
+    let q = p.entry_time_quantum_s;
+    let horizon = free.t_in + p.entry_search_horizon_s;
+    // Candidates: T_free itself when the order does not delay the vehicle,
+    // then the grid points k·q after max(T_free, T_req), by integer index so
+    // that rounding can never repeat a candidate.
+    let start = t_req.max(free.t_in);
+    let mut k = (start / q).ceil() as i64;
+    let mut t = if t_req <= free.t_in { free.t_in } else { (k as f64 * q).max(free.t_in) };
+    while t <= horizon {
+        if let Some(plan) = best_branch(x, v0, t, v_lo, v_hi, rest_cap, occ, p) {
+            let ok = match (leader, gap_req) {
+                (Some(l), Some(g)) => {
+                    let own = plan.trajectory();
+                    own.min_gap_to(&l.plan.trajectory(), l.offset_m, plan.t_out) - p.length_m
+                        >= g - TOL
+                }
+                _ => true,
+            };
+            if ok {
+                return Some(plan);
+            }
+        }
+        if t >= k as f64 * q {
+            k += 1;
+        }
+        t = k as f64 * q;
+    }
+    None
+}
+
+/// The cheaper of the direct and stop-and-go plans entering at `t`, if
+/// either is feasible; the direct one on a tie.
+#[allow(clippy::too_many_arguments)]
+fn best_branch(
+    x: f64,
+    v0: f64,
+    t: f64,
+    v_lo: f64,
+    v_hi: f64,
+    rest_cap: f64,
+    occ: f64,
+    p: &Params,
+) -> Option<Plan> {
+    let direct = direct_plan(x, v0, t, v_lo, v_hi, occ, p);
+    let stop = stop_and_go_plan(x, v0, t, v_lo, rest_cap, occ, p);
+    match (direct, stop) {
+        (Some(d), Some(s)) => Some(if s.energy < d.energy { s } else { d }),
+        (d, s) => d.or(s),
+    }
+}
+
+/// Direct approach: `u(t) = c1 + c2·t`, reaching `(x, v1)` at `t`.
+fn direct_plan(
+    x: f64,
+    v0: f64,
+    t: f64,
+    v_lo: f64,
+    v_hi: f64,
+    occ: f64,
+    p: &Params,
+) -> Option<Plan> {
+    let v1 = ((3.0 * x / t - v0) / 2.0).clamp(v_lo, v_hi);
+    if v1 <= 0.0 {
+        return None;
+    }
+    let (dx, dv) = (x - v0 * t, v1 - v0);
+    let c1 = (6.0 * dx - 2.0 * dv * t) / (t * t);
+    let c2 = 2.0 * (dv - c1 * t) / (t * t);
+    let u_end = c1 + c2 * t;
+    let accel_ok = |u: f64| u >= -p.b_comf_mps2 - TOL && u <= p.a_max_mps2 + TOL;
+    if !accel_ok(c1) || !accel_ok(u_end) {
+        return None;
+    }
+    // Extreme speed where u = 0 inside the approach.
+    if c2 != 0.0 {
+        let ts = -c1 / c2;
+        if ts > 0.0 && ts < t {
+            let vs = v0 + c1 * ts + 0.5 * c2 * ts * ts;
+            if vs < -TOL || vs > p.v_max_mps + TOL {
+                return None;
+            }
+        }
+    }
+    let energy = t * (c1 * c1 + t * (c1 * c2 + t * c2 * c2 / 3.0));
+    Some(Plan {
+        kind: PlanKind::Direct,
+        t_in: t,
+        t_out: t + occ / v1,
+        v_in: v1,
+        energy,
+        v0,
+        a0: c1,
+        jerk0: c2,
+        dur0: t,
+        wait: 0.0,
+        dur2: 0.0,
+        jerk2: 0.0,
+        rest_at: 0.0,
+    })
+}
+
+/// Stop-and-go approach: brake to rest at `x1`, wait, accelerate from rest
+/// to `v1 = v_lo` over the remaining `x − x1`, entering at `t`.
+fn stop_and_go_plan(
+    x: f64,
+    v0: f64,
+    t: f64,
+    v1: f64,
+    rest_cap: f64,
+    occ: f64,
+    p: &Params,
+) -> Option<Plan> {
+    if v1 <= 0.0 {
+        return None;
+    }
+    let w0 = v0.powf(1.5);
+    let w1 = v1.powf(1.5);
+    // Each phase's peak acceleration is (2/3)·v²/length: at the start of the
+    // braking phase and at the end of the accelerating one.
+    let x2_min = (2.0 / 3.0) * v1 * v1 / p.a_max_mps2;
+    let x1_min = (2.0 / 3.0) * v0 * v0 / p.b_comf_mps2;
+    let x1_max = (x - x2_min).min(rest_cap);
+    if x1_min > x1_max + TOL {
+        return None;
+    }
+    // Unconstrained optimum splits the distance as v0^{3/2} : v1^{3/2}.
+    let x1 = (x * w0 / (w0 + w1)).clamp(x1_min, x1_max.max(x1_min));
+    let x2 = x - x1;
+    if x2 <= 0.0 {
+        return None;
+    }
+    let t1 = if v0 > 0.0 { 3.0 * x1 / v0 } else { 0.0 };
+    let t2 = 3.0 * x2 / v1;
+    if t + TOL < t1 + t2 {
+        return None;
+    }
+    let e1 = if v0 > 0.0 { v0 * v0 * v0 / x1 } else { 0.0 };
+    let energy = (4.0 / 9.0) * (e1 + v1 * v1 * v1 / x2);
+    let (a0, jerk0) = if v0 > 0.0 {
+        (
+            -(2.0 / 3.0) * v0 * v0 / x1,
+            (2.0 / 9.0) * v0 * v0 * v0 / (x1 * x1),
+        )
+    } else {
+        (0.0, 0.0)
+    };
+    Some(Plan {
+        kind: PlanKind::StopAndGo,
+        t_in: t,
+        t_out: t + occ / v1,
+        v_in: v1,
+        energy,
+        v0,
+        a0,
+        jerk0,
+        dur0: t1,
+        wait: (t - t1 - t2).max(0.0),
+        dur2: t2,
+        jerk2: (2.0 / 9.0) * v1 * v1 * v1 / (x2 * x2),
+        rest_at: x1,
+    })
+}
+
+/// A vehicle whose front is inside the zone: hold speed if at least `v_c`,
+/// else accelerate at `a_max` towards `v_c`, until the rear is out.
+fn in_zone_plan(x: f64, v0: f64, occ: f64, p: &Params) -> Plan {
+    let exit = x + occ;
+    let target = p.v_cross_mps.max(v0).min(p.v_max_mps);
+    let a = p.a_max_mps2;
+    let (dur, t_out) = if v0 >= target {
+        (0.0, exit / v0.max(1e-9))
+    } else {
+        let t_acc = (target - v0) / a;
+        let d_acc = 0.5 * (v0 + target) * t_acc;
+        if d_acc >= exit {
+            let t = (-v0 + (v0 * v0 + 2.0 * a * exit).sqrt()) / a;
+            (t, t)
+        } else {
+            (t_acc, t_acc + (exit - d_acc) / target)
+        }
+    };
+    let accel = if dur > 0.0 { a } else { 0.0 };
+    Plan {
+        kind: PlanKind::InZone,
+        t_in: 0.0,
+        t_out: t_out.max(0.0),
+        v_in: v0,
+        energy: accel * accel * dur,
+        v0,
+        a0: accel,
+        jerk0: 0.0,
+        dur0: dur,
+        wait: 0.0,
+        dur2: 0.0,
+        jerk2: 0.0,
+        rest_at: 0.0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn p() -> Params {
+        Params::default()
+    }
+
+    /// Numerically integrates a plan's acceleration with a fine explicit
+    /// scheme, independently of the closed forms: returns (s, v, ∫u²) at
+    /// `t_end` and the extreme speeds and accelerations seen.
+    fn integrate(plan: &Plan, t_end: f64) -> (f64, f64, f64, f64, f64, f64, f64) {
+        let n = 50_000;
+        let dt = t_end / n as f64;
+        let tr = plan.trajectory();
+        let (mut s, mut v, mut e) = (0.0, plan.v0, 0.0);
+        let (mut vmin, mut vmax, mut umin, mut umax) = (v, v, f64::INFINITY, f64::NEG_INFINITY);
+        for i in 0..n {
+            let tm = (i as f64 + 0.5) * dt;
+            let u = tr.at(tm).a;
+            // midpoint rule for u, exact for the quadratic s increment
+            s += v * dt + 0.5 * u * dt * dt;
+            v += u * dt;
+            e += u * u * dt;
+            vmin = vmin.min(v);
+            vmax = vmax.max(v);
+            umin = umin.min(u);
+            umax = umax.max(u);
+        }
+        (s, v, e, vmin, vmax, umin, umax)
+    }
+
+    #[test]
+    fn cruising_vehicle_is_free() {
+        let a = Approach {
+            entry_m: 15.0,
+            speed_mps: 5.0,
+        };
+        let pl = plan(&a, f64::NEG_INFINITY, None, &p()).unwrap();
+        assert_eq!(pl.kind, PlanKind::Direct);
+        assert!(pl.energy.abs() < 1e-12);
+        assert!((pl.t_in - 3.0).abs() < 1e-12);
+        assert!((pl.t_out - (3.0 + p().occupancy_m() / 5.0)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn closed_forms_match_design() {
+        // Free time from v0 to v1 over x: E* = (4/9)(v1^{3/2} − v0^{3/2})²/x.
+        let a = Approach {
+            entry_m: 10.0,
+            speed_mps: 1.0,
+        };
+        let pl = plan(&a, f64::NEG_INFINITY, None, &p()).unwrap();
+        let want = (4.0 / 9.0) * (3f64.powf(1.5) - 1.0).powi(2) / 10.0;
+        assert!((pl.energy - want).abs() < 1e-9, "{} vs {want}", pl.energy);
+        // Stop-and-go: E = (4/9)(v0^{3/2} + v1^{3/2})²/x when the split is free.
+        let a = Approach {
+            entry_m: 20.0,
+            speed_mps: 3.0,
+        };
+        let pl = plan(&a, 60.0, None, &p()).unwrap();
+        assert_eq!(pl.kind, PlanKind::StopAndGo);
+        let want = (4.0 / 9.0) * (2.0 * 3f64.powf(1.5)).powi(2) / 20.0;
+        assert!((pl.energy - want).abs() < 1e-9, "{} vs {want}", pl.energy);
+        // Fixed time, both end speeds: E = 4(v0²+v0v1+v1²)/T − 12x(v0+v1)/T² + 12x²/T³.
+        let a = Approach {
+            entry_m: 20.0,
+            speed_mps: 4.0,
+        };
+        let pl = plan(&a, 6.0, None, &p()).unwrap();
+        assert_eq!(pl.kind, PlanKind::Direct);
+        let (v0, v1, t, x) = (4.0, pl.v_in, pl.t_in, 20.0);
+        let want = 4.0 * (v0 * v0 + v0 * v1 + v1 * v1) / t - 12.0 * x * (v0 + v1) / (t * t)
+            + 12.0 * x * x / t.powi(3);
+        assert!((pl.energy - want).abs() < 1e-9, "{} vs {want}", pl.energy);
+    }
+
+    #[test]
+    fn in_zone_vehicle_cannot_wait() {
+        let a = Approach {
+            entry_m: -1.0,
+            speed_mps: 2.0,
+        };
+        assert!(plan(&a, 0.5, None, &p()).is_none());
+        let pl = plan(&a, f64::NEG_INFINITY, None, &p()).unwrap();
+        assert_eq!(pl.kind, PlanKind::InZone);
+        let tr = pl.trajectory();
+        assert!((tr.at(pl.t_out).s - (-1.0 + p().occupancy_m())).abs() < 1e-9);
+    }
+
+    fn approach() -> impl Strategy<Value = Approach> {
+        (0.5f64..40.0, 0.0f64..8.0).prop_map(|(x, v)| Approach {
+            entry_m: x,
+            speed_mps: v,
+        })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+
+        /// The closed forms agree with a numerical integration of the
+        /// returned plan: it reaches the entry at `t_in` with speed `v_in`,
+        /// its energy is `∫u²`, and it keeps every bound on the way.
+        #[test]
+        fn plan_matches_numerical_integration(a in approach(), delay in 0.0f64..30.0) {
+            let params = p();
+            let free = free_entry(&a, &params);
+            if let Some(pl) = plan(&a, free.t_in + delay, None, &params) {
+                prop_assert!(pl.t_in + 1e-9 >= free.t_in + delay || delay == 0.0);
+                let (s, v, e, vmin, vmax, umin, umax) = integrate(&pl, pl.t_in);
+                let tol_s = 1e-3 * (1.0 + a.entry_m);
+                prop_assert!((s - a.entry_m).abs() < tol_s, "s {} vs x {}", s, a.entry_m);
+                prop_assert!((v - pl.v_in).abs() < 1e-3, "v {} vs v_in {}", v, pl.v_in);
+                prop_assert!((e - pl.energy).abs() < 1e-3 * (1.0 + pl.energy), "E {} vs {}", e, pl.energy);
+                prop_assert!(vmin >= -1e-6 && vmax <= params.v_max_mps + 1e-6);
+                prop_assert!(umin >= -params.b_comf_mps2 - 1e-6 && umax <= params.a_max_mps2 + 1e-6);
+                prop_assert!(pl.v_in + 1e-9 >= free.v_lo.min(params.v_cross_mps));
+                // constant speed through the zone
+                let tr = pl.trajectory();
+                let inside = tr.at(0.5 * (pl.t_in + pl.t_out));
+                prop_assert!((inside.v - pl.v_in).abs() < 1e-9 && inside.a == 0.0);
+                prop_assert!((tr.at(pl.t_out).s - (a.entry_m + params.occupancy_m())).abs() < 1e-6);
+            }
+        }
+
+        /// Waiting never gets cheaper, and never lets the vehicle out
+        /// earlier: the monotonicity the dynamic program relies on.
+        #[test]
+        fn later_requirement_never_cheaper(a in approach(), r1 in 0.0f64..40.0, r2 in 0.0f64..40.0) {
+            let params = p();
+            let (lo, hi) = if r1 <= r2 { (r1, r2) } else { (r2, r1) };
+            let early = plan(&a, lo, None, &params);
+            let late = plan(&a, hi, None, &params);
+            match (early, late) {
+                (Some(e), Some(l)) => {
+                    prop_assert!(e.energy <= l.energy + 1e-9, "E({lo})={} > E({hi})={}", e.energy, l.energy);
+                    prop_assert!(e.t_out <= l.t_out + 1e-9);
+                }
+                (None, Some(_)) => prop_assert!(false, "feasible later but not earlier"),
+                _ => {}
+            }
+        }
+    }
+
+    #[test]
+    fn follower_keeps_gap_at_every_instant() {
+        let params = p();
+        // Leader close to the zone must wait; follower 8 m behind, faster.
+        let la = Approach {
+            entry_m: 6.0,
+            speed_mps: 3.0,
+        };
+        let lead = plan(&la, 8.0, None, &params).unwrap();
+        let fa = Approach {
+            entry_m: 14.0,
+            speed_mps: 4.0,
+        };
+        let leader = Leader {
+            plan: &lead,
+            offset_m: 8.0,
+        };
+        let fol = plan(&fa, lead.t_out + params.headway_s, Some(leader), &params).unwrap();
+        let (lt, ft) = (lead.trajectory(), fol.trajectory());
+        for i in 0..=10_000 {
+            let t = fol.t_out * i as f64 / 10_000.0;
+            let gap = lt.at(t).s + 8.0 - ft.at(t).s - params.length_m;
+            assert!(
+                gap >= params.gap_min_m.min(8.0 - params.length_m) - 1e-6,
+                "gap {gap} at {t}"
+            );
+        }
+        assert!(fol.v_in <= lead.v_in + 1e-12);
+    }
+}
