@@ -78,7 +78,8 @@ pub struct Plan {
     pub t_in: f64,
     /// Time (s) at which the rear leaves the zone.
     pub t_out: f64,
-    /// Speed (m/s) at the entry, held through the zone.
+    /// Speed (m/s) at the entry, held through the zone (for
+    /// [`PlanKind::InZone`], the speed it leaves with).
     pub v_in: f64,
     /// `∫u²dt` (m²/s³) from the observation time to `t_out`.
     pub energy: f64,
@@ -225,14 +226,26 @@ pub fn plan(a: &Approach, t_req: f64, leader: Option<Leader<'_>>, p: &Params) ->
                 .map(|r| r + l.offset_m - p.length_m - gap_req.unwrap_or(0.0))
         })
         .unwrap_or(f64::INFINITY);
+    // The earliest sensible entry: the free-time optimum towards the entry
+    // speed nearest v0 in [v_lo, v_hi]. Without a leader this is T_free; a
+    // slower leader lowers v_hi and so can make it later. From here on the
+    // direct branch's energy only grows with the entry time.
+    let t_start = {
+        let v1 = v0.clamp(v_lo, v_hi);
+        if (v1 - v0).abs() < 1e-12 {
+            x / v0
+        } else {
+            free_profile_time(v0, v1, x)
+        }
+    };
     let q = p.entry_time_quantum_s;
-    let horizon = free.t_in + p.entry_search_horizon_s;
+    let horizon = t_start + p.entry_search_horizon_s;
     // Candidates: T_free itself when the order does not delay the vehicle,
     // then the grid points k·q after max(T_free, T_req), by integer index so
     // that rounding can never repeat a candidate.
-    let start = t_req.max(free.t_in);
+    let start = t_req.max(t_start);
     let mut k = (start / q).ceil() as i64;
-    let mut t = if t_req <= free.t_in { free.t_in } else { (k as f64 * q).max(free.t_in) };
+    let mut t = if t_req <= t_start { t_start } else { (k as f64 * q).max(t_start) };
     while t <= horizon {
         if let Some(plan) = best_branch(x, v0, t, v_lo, v_hi, rest_cap, occ, p) {
             let ok = match (leader, gap_req) {
@@ -411,7 +424,8 @@ fn in_zone_plan(x: f64, v0: f64, occ: f64, p: &Params) -> Plan {
         kind: PlanKind::InZone,
         t_in: 0.0,
         t_out: t_out.max(0.0),
-        v_in: v0,
+        // The speed it leaves with, which is what a follower must not exceed.
+        v_in: v0 + accel * dur,
         energy: accel * accel * dur,
         v0,
         a0: accel,

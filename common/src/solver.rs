@@ -1,1 +1,696 @@
-//! solver
+//! The least-action cost and the exact solvers.
+//!
+//! For a priority order `R` of the vehicles coupled at one conflict zone,
+//! every vehicle's plan is computed in order ([`crate::planner::plan`]) and
+//!
+//! `J̃(R) = Σ_i ( round(√E_i) − round(ξ_i)·n_i(R) )`
+//!
+//! where `E_i = ∫u_i² dt` from the common observation time to the vehicle's
+//! exit, `n_i(R)` the number of vehicles `i` precedes, and `round` rounds to
+//! a multiple of `Params::cost_quantum`. Rounding every term makes sums exact
+//! integers, so a tie is a real tie. Ties break lexicographically on the
+//! order's sequence of (`T_free`, id): the order that lets vehicles go in
+//! their free arrival order wins. Infeasible orders (one vehicle has no
+//! plan) cost infinity.
+//!
+//! Two solvers return the same answer:
+//! - [`Method::Brute`] enumerates every lane-consistent order and evaluates
+//!   each from scratch: the reference.
+//! - [`Method::Dp`], a dynamic program over the per-lane prefix counts (lane
+//!   order: nobody overtakes on its lane). A partial schedule is a label
+//!   `(J so far, exit time of the last vehicle, per lane the plan of its last
+//!   vehicle, the prefix)`. Label A dominates B in the same state when A's
+//!   exit is no later, A's lane plans are identical to B's on every lane that
+//!   still has vehicles to place, and A is no worse in `(J, tie-break)`.
+//!   Because a vehicle's cost and exit never decrease when the required
+//!   entry comes later (the planner's monotonicity, property-tested there),
+//!   every completion of B is matched by a no-worse completion of A, so
+//!   pruning B never loses the optimum or its tie-break.
+//!
+//! The runner-up (second-best order) comes from Lawler's partition: the best
+//! order among those that agree with the best on the first `k` vehicles and
+//! differ at the `k`-th, minimised over `k`.
+
+use std::cmp::Ordering;
+use std::fmt;
+
+use crate::planner::{free_entry, plan, Approach, FreeEntry, Leader, Plan};
+use crate::{Params, VehicleId};
+
+/// A vehicle coupled at the zone, as the solver sees it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Candidate {
+    /// Identity; the last tie-break.
+    pub id: VehicleId,
+    /// Lane (approach) index: vehicles on the same lane keep their order.
+    pub lane: usize,
+    /// Distance (m) from the front to the conflict point.
+    pub distance_m: f64,
+    /// Speed (m/s).
+    pub speed_mps: f64,
+    /// The vehicle's slack `ξ` (see [`Params::xi`]).
+    pub xi: f64,
+}
+
+/// Which solver to use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Method {
+    /// The dynamic program over subsets (production).
+    Dp,
+    /// Enumerate every lane-consistent order (reference).
+    Brute,
+}
+
+/// Why a set of candidates cannot be solved.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SolveError {
+    /// Two candidates share an id.
+    DuplicateId(VehicleId),
+    /// A number is non-finite or out of range.
+    OutOfRange {
+        /// The vehicle.
+        id: VehicleId,
+        /// The field name.
+        field: &'static str,
+        /// The rejected value.
+        value: f64,
+        /// The allowed range, in words.
+        allowed: String,
+    },
+    /// Two vehicles on one lane overlap.
+    Overlap {
+        /// The vehicle in front.
+        leader: VehicleId,
+        /// The vehicle behind.
+        follower: VehicleId,
+        /// Front-to-front distance (m).
+        spacing_m: f64,
+    },
+    /// The parameters are invalid.
+    Params(crate::params::ParamError),
+}
+
+impl fmt::Display for SolveError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::DuplicateId(id) => write!(f, "duplicate vehicle id {id}"),
+            Self::OutOfRange { id, field, value, allowed } => {
+                write!(f, "vehicle {id}: {field} = {value} is out of range: allowed {allowed}")
+            }
+            Self::Overlap { leader, follower, spacing_m } => write!(
+                f,
+                "vehicles {leader} and {follower} share a lane and overlap: their fronts are {spacing_m} m apart, less than the vehicle length"
+            ),
+            Self::Params(e) => e.fmt(f),
+        }
+    }
+}
+
+impl std::error::Error for SolveError {}
+
+/// An order and what it costs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Solution {
+    /// Candidate indices, first to cross first.
+    pub order: Vec<usize>,
+    /// `J̃` in cost quanta.
+    pub cost_q: i64,
+    /// Every vehicle's plan, in `order`'s order.
+    pub plans: Vec<Plan>,
+}
+
+/// A validated, quantized problem at one conflict zone.
+#[derive(Clone, Debug)]
+pub struct Problem {
+    candidates: Vec<Candidate>,
+    approaches: Vec<Approach>,
+    free: Vec<FreeEntry>,
+    /// Tie-break rank of each candidate: position when sorted by (T_free, id).
+    rank: Vec<u32>,
+    /// Per lane, candidate indices from the front of the queue backwards.
+    lanes: Vec<Vec<usize>>,
+    params: Params,
+}
+
+fn quantize(x: f64, q: f64) -> f64 {
+    (x / q).round() * q
+}
+
+impl Problem {
+    /// Validates and quantizes the candidates: distances are rounded to
+    /// `distance_quantum_m` and speeds to `speed_quantum_mps`, as every agent
+    /// does, so equal observations give bit-equal problems.
+    pub fn new(mut candidates: Vec<Candidate>, params: Params) -> Result<Self, SolveError> {
+        params.validate().map_err(SolveError::Params)?;
+        let mut seen = std::collections::BTreeSet::new();
+        for c in &mut candidates {
+            if !seen.insert(c.id.clone()) {
+                return Err(SolveError::DuplicateId(c.id.clone()));
+            }
+            let range = |field: &'static str, value: f64, ok: bool, allowed: String| {
+                if value.is_finite() && ok {
+                    Ok(())
+                } else {
+                    Err(SolveError::OutOfRange { id: c.id.clone(), field, value, allowed })
+                }
+            };
+            range("distance_m", c.distance_m, c.distance_m >= 0.0, "a finite number >= 0".into())?;
+            range(
+                "speed_mps",
+                c.speed_mps,
+                (0.0..=params.v_max_mps).contains(&c.speed_mps),
+                format!("[0, v_max_mps = {}]", params.v_max_mps),
+            )?;
+            range("xi", c.xi, true, "a finite number".into())?;
+            c.distance_m = quantize(c.distance_m, params.distance_quantum_m);
+            c.speed_mps = quantize(c.speed_mps, params.speed_quantum_mps).min(params.v_max_mps);
+        }
+        let n_lanes = candidates.iter().map(|c| c.lane + 1).max().unwrap_or(0);
+        let mut lanes = vec![Vec::new(); n_lanes];
+        for (i, c) in candidates.iter().enumerate() {
+            lanes[c.lane].push(i);
+        }
+        for lane in &mut lanes {
+            lane.sort_by(|&a, &b| {
+                candidates[a].distance_m.total_cmp(&candidates[b].distance_m).then_with(|| candidates[a].id.cmp(&candidates[b].id))
+            });
+            for w in lane.windows(2) {
+                let spacing = candidates[w[1]].distance_m - candidates[w[0]].distance_m;
+                if spacing < params.length_m {
+                    return Err(SolveError::Overlap {
+                        leader: candidates[w[0]].id.clone(),
+                        follower: candidates[w[1]].id.clone(),
+                        spacing_m: spacing,
+                    });
+                }
+            }
+        }
+        lanes.retain(|l| !l.is_empty());
+        let approaches: Vec<Approach> = candidates
+            .iter()
+            .map(|c| Approach { entry_m: c.distance_m - params.zone_half_m, speed_mps: c.speed_mps })
+            .collect();
+        let free: Vec<FreeEntry> = approaches.iter().map(|a| free_entry(a, &params)).collect();
+        let mut by_key: Vec<usize> = (0..candidates.len()).collect();
+        by_key.sort_by(|&a, &b| free[a].t_in.total_cmp(&free[b].t_in).then_with(|| candidates[a].id.cmp(&candidates[b].id)));
+        let mut rank = vec![0u32; candidates.len()];
+        for (r, &i) in by_key.iter().enumerate() {
+            rank[i] = r as u32;
+        }
+        Ok(Self { candidates, approaches, free, rank, lanes, params })
+    }
+
+    /// The candidates, quantized.
+    pub fn candidates(&self) -> &[Candidate] {
+        &self.candidates
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// `T_free` (s) of candidate `i`.
+    pub fn free_entry_s(&self, i: usize) -> f64 {
+        self.free[i].t_in
+    }
+
+    /// Converts a cost in quanta to its value.
+    pub fn cost_value(&self, cost_q: i64) -> f64 {
+        cost_q as f64 * self.params.cost_quantum
+    }
+
+    fn term(&self, i: usize, p: &Plan, precedes: usize) -> i64 {
+        let q = self.params.cost_quantum;
+        let action = (p.energy.max(0.0).sqrt() / q).round() as i64;
+        let slack = (self.candidates[i].xi / q).round() as i64;
+        action - slack * precedes as i64
+    }
+
+    fn leader_offset(&self, leader: usize, follower: usize) -> f64 {
+        self.approaches[follower].entry_m - self.approaches[leader].entry_m
+    }
+
+    /// Whether `order` is a permutation of the candidates that keeps every
+    /// lane's queue order.
+    pub fn is_lane_consistent(&self, order: &[usize]) -> bool {
+        let n = self.candidates.len();
+        if order.len() != n {
+            return false;
+        }
+        let mut seen = vec![false; n];
+        let mut next = vec![0usize; self.lanes.len()];
+        for &i in order {
+            if i >= n || seen[i] {
+                return false;
+            }
+            seen[i] = true;
+            let Some(l) = self.lanes.iter().position(|lane| lane.contains(&i)) else { return false };
+            if self.lanes[l][next[l]] != i {
+                return false;
+            }
+            next[l] += 1;
+        }
+        true
+    }
+
+    /// `J̃` and the plans of one order, evaluated from scratch; `None` when
+    /// the order is infeasible. The order must be lane-consistent.
+    pub fn evaluate(&self, order: &[usize]) -> Option<Solution> {
+        let n = order.len();
+        let mut plans: Vec<Plan> = Vec::with_capacity(n);
+        let mut lane_last: std::collections::BTreeMap<usize, usize> = Default::default();
+        let mut cost = 0i64;
+        let mut t_req = f64::NEG_INFINITY;
+        for (k, &i) in order.iter().enumerate() {
+            let lane = self.candidates[i].lane;
+            let leader = lane_last.get(&lane).map(|&pos| Leader { plan: &plans[pos], offset_m: self.leader_offset(order[pos], i) });
+            let p = plan(&self.approaches[i], t_req, leader, &self.params)?;
+            lane_last.insert(lane, k);
+            cost += self.term(i, &p, n - k - 1);
+            t_req = p.t_out + self.params.headway_s;
+            plans.push(p);
+        }
+        Some(Solution { order: order.to_vec(), cost_q: cost, plans })
+    }
+
+    /// Compares two orders' tie-break keys.
+    fn key_cmp(&self, a: &[usize], b: &[usize]) -> Ordering {
+        a.iter().map(|&i| self.rank[i]).cmp(b.iter().map(|&i| self.rank[i]))
+    }
+
+    /// Whether solution `a` beats `b`: lower cost, then the tie-break.
+    fn better(&self, a: &Solution, b: &Solution) -> bool {
+        a.cost_q < b.cost_q || (a.cost_q == b.cost_q && self.key_cmp(&a.order, &b.order) == Ordering::Less)
+    }
+
+    /// Every lane-consistent order, in lexicographic index order.
+    pub fn lane_consistent_orders(&self) -> Vec<Vec<usize>> {
+        let mut out = Vec::new();
+        let mut next = vec![0usize; self.lanes.len()];
+        let mut cur = Vec::with_capacity(self.candidates.len());
+        self.interleave(&mut next, &mut cur, &mut out);
+        out
+    }
+
+    fn interleave(&self, next: &mut [usize], cur: &mut Vec<usize>, out: &mut Vec<Vec<usize>>) {
+        if cur.len() == self.candidates.len() {
+            out.push(cur.clone());
+            return;
+        }
+        for l in 0..self.lanes.len() {
+            if next[l] < self.lanes[l].len() {
+                cur.push(self.lanes[l][next[l]]);
+                next[l] += 1;
+                self.interleave(next, cur, out);
+                next[l] -= 1;
+                cur.pop();
+            }
+        }
+    }
+
+    /// Every lane-consistent order with its evaluation, best first
+    /// (infeasible ones last).
+    pub fn all_orders(&self) -> Vec<(Vec<usize>, Option<Solution>)> {
+        let mut all: Vec<(Vec<usize>, Option<Solution>)> =
+            self.lane_consistent_orders().into_iter().map(|o| {
+                let s = self.evaluate(&o);
+                (o, s)
+            }).collect();
+        all.sort_by(|(oa, a), (ob, b)| match (a, b) {
+            (Some(a), Some(b)) => a.cost_q.cmp(&b.cost_q).then_with(|| self.key_cmp(oa, ob)),
+            (Some(_), None) => Ordering::Less,
+            (None, Some(_)) => Ordering::Greater,
+            (None, None) => self.key_cmp(oa, ob),
+        });
+        all
+    }
+
+    /// The least-action order, with `prefix` forced first and, if `forbid`
+    /// is given, that vehicle not in the position right after the prefix.
+    /// `None` when no such order is feasible.
+    pub fn solve_constrained(&self, method: Method, prefix: &[usize], forbid: Option<usize>) -> Option<Solution> {
+        match method {
+            Method::Brute => {
+                let mut best: Option<Solution> = None;
+                for o in self.lane_consistent_orders() {
+                    if !o.starts_with(prefix) || (forbid.is_some() && o.get(prefix.len()).copied() == forbid) {
+                        continue;
+                    }
+                    if let Some(s) = self.evaluate(&o) {
+                        if best.as_ref().is_none_or(|b| self.better(&s, b)) {
+                            best = Some(s);
+                        }
+                    }
+                }
+                best
+            }
+            Method::Dp => Dp::new(self).run(prefix, forbid),
+        }
+    }
+
+    /// The least-action order.
+    pub fn solve(&self, method: Method) -> Option<Solution> {
+        self.solve_constrained(method, &[], None)
+    }
+
+    /// The best and the second-best order (Lawler's partition of the orders
+    /// that differ from the best).
+    pub fn solve_with_runner_up(&self, method: Method) -> (Option<Solution>, Option<Solution>) {
+        let Some(best) = self.solve(method) else { return (None, None) };
+        let mut second: Option<Solution> = None;
+        for k in 0..best.order.len() {
+            if let Some(s) = self.solve_constrained(method, &best.order[..k], Some(best.order[k])) {
+                if second.as_ref().is_none_or(|b| self.better(&s, b)) {
+                    second = Some(s);
+                }
+            }
+        }
+        (Some(best), second)
+    }
+}
+
+/// A node of the DP's prefix tree: one placed vehicle and its plan.
+#[derive(Clone, Copy, Debug)]
+struct Node {
+    vehicle: usize,
+    plan: Plan,
+    parent: u32,
+}
+
+const NO_NODE: u32 = u32::MAX;
+
+/// A partial schedule.
+#[derive(Clone, Debug)]
+struct Label {
+    cost: i64,
+    /// Exit time (s) of the last placed vehicle.
+    t_out: f64,
+    /// The last placed node (prefix tree leaf).
+    node: u32,
+    /// Per lane, the node of its last placed vehicle.
+    lane_last: Vec<u32>,
+}
+
+#[derive(Debug)]
+struct Dp<'a> {
+    pb: &'a Problem,
+    nodes: Vec<Node>,
+    /// Mixed-radix weights of the per-lane counts.
+    weights: Vec<usize>,
+}
+
+impl<'a> Dp<'a> {
+    fn new(pb: &'a Problem) -> Self {
+        let mut weights = Vec::with_capacity(pb.lanes.len());
+        let mut w = 1usize;
+        for lane in &pb.lanes {
+            weights.push(w);
+            w *= lane.len() + 1;
+        }
+        Self { pb, nodes: Vec::new(), weights }
+    }
+
+    fn order_of(&self, mut node: u32) -> Vec<usize> {
+        let mut out = Vec::new();
+        while node != NO_NODE {
+            let n = &self.nodes[node as usize];
+            out.push(n.vehicle);
+            node = n.parent;
+        }
+        out.reverse();
+        out
+    }
+
+    fn counts(&self, mut state: usize) -> Vec<usize> {
+        self.pb
+            .lanes
+            .iter()
+            .map(|lane| {
+                let r = lane.len() + 1;
+                let c = state % r;
+                state /= r;
+                c
+            })
+            .collect()
+    }
+
+    /// Places vehicle on `lane` after `label`; `None` if infeasible.
+    fn extend(&mut self, label: &Label, lane: usize, placed: usize) -> Option<Label> {
+        let pb = self.pb;
+        let i = pb.lanes[lane][placed_on(label, lane, &self.nodes, pb)];
+        let t_req = if label.node == NO_NODE { f64::NEG_INFINITY } else { label.t_out + pb.params.headway_s };
+        let leader_node = label.lane_last[lane];
+        let leader = (leader_node != NO_NODE).then(|| {
+            let ln = &self.nodes[leader_node as usize];
+            Leader { plan: &ln.plan, offset_m: pb.leader_offset(ln.vehicle, i) }
+        });
+        let p = plan(&pb.approaches[i], t_req, leader, &pb.params)?;
+        let n = pb.candidates.len();
+        let cost = label.cost + pb.term(i, &p, n - placed - 1);
+        self.nodes.push(Node { vehicle: i, plan: p, parent: label.node });
+        let node = (self.nodes.len() - 1) as u32;
+        let mut lane_last = label.lane_last.clone();
+        lane_last[lane] = node;
+        Some(Label { cost, t_out: p.t_out, node, lane_last })
+    }
+
+    /// Whether `a` dominates `b` in a state with per-lane `counts`.
+    fn dominates(&self, a: &Label, b: &Label, counts: &[usize]) -> bool {
+        if a.cost > b.cost {
+            return false;
+        }
+        // An earlier exit is no worse for the vehicles still to place, except
+        // through a lane pair still to place: the leader's plan then depends
+        // on the exit time, and its follower's cost need not be monotone in
+        // that plan (found by the property test against brute force). There,
+        // only equal exit times are comparable.
+        let pair_ahead = self.pb.lanes.iter().zip(counts).any(|(lane, &c)| lane.len() >= c + 2);
+        if if pair_ahead { a.t_out.to_bits() != b.t_out.to_bits() } else { a.t_out > b.t_out } {
+            return false;
+        }
+        for (l, lane) in self.pb.lanes.iter().enumerate() {
+            if counts[l] < lane.len() && counts[l] > 0 {
+                let (na, nb) = (a.lane_last[l], b.lane_last[l]);
+                if na != nb && self.nodes[na as usize].plan != self.nodes[nb as usize].plan {
+                    return false;
+                }
+            }
+        }
+        a.cost < b.cost || self.pb.key_cmp(&self.order_of(a.node), &self.order_of(b.node)) != Ordering::Greater
+    }
+
+    fn insert(&self, labels: &mut Vec<Label>, new: Label, counts: &[usize]) {
+        if labels.iter().any(|l| self.dominates(l, &new, counts)) {
+            return;
+        }
+        labels.retain(|l| !self.dominates(&new, l, counts));
+        labels.push(new);
+    }
+
+    fn run(mut self, prefix: &[usize], forbid: Option<usize>) -> Option<Solution> {
+        let pb = self.pb;
+        let n_lanes = pb.lanes.len();
+        let n_states: usize = pb.lanes.iter().map(|l| l.len() + 1).product();
+        let mut start = Label { cost: 0, t_out: f64::NEG_INFINITY, node: NO_NODE, lane_last: vec![NO_NODE; n_lanes] };
+        let mut state = 0usize;
+        // The forced prefix, placed in order.
+        for (k, &i) in prefix.iter().enumerate() {
+            let lane = pb.lanes.iter().position(|l| l.contains(&i))?;
+            let counts = self.counts(state);
+            if pb.lanes[lane].get(counts[lane]) != Some(&i) {
+                return None;
+            }
+            start = self.extend(&start, lane, k)?;
+            state += self.weights[lane];
+        }
+        let mut table: Vec<Vec<Label>> = vec![Vec::new(); n_states];
+        table[state].push(start);
+        let full = n_states - 1;
+        for s in state..n_states {
+            if table[s].is_empty() || s == full {
+                continue;
+            }
+            let counts = self.counts(s);
+            let placed: usize = counts.iter().sum();
+            let labels = std::mem::take(&mut table[s]);
+            for label in &labels {
+                for l in 0..n_lanes {
+                    if counts[l] == pb.lanes[l].len() {
+                        continue;
+                    }
+                    if s == state && forbid == Some(pb.lanes[l][counts[l]]) {
+                        continue;
+                    }
+                    if let Some(next) = self.extend(label, l, placed) {
+                        let ns = s + self.weights[l];
+                        let ncounts = self.counts(ns);
+                        let mut bucket = std::mem::take(&mut table[ns]);
+                        self.insert(&mut bucket, next, &ncounts);
+                        table[ns] = bucket;
+                    }
+                }
+            }
+        }
+        let finals = std::mem::take(&mut table[full]);
+        let best = finals.into_iter().min_by(|a, b| {
+            a.cost.cmp(&b.cost).then_with(|| pb.key_cmp(&self.order_of(a.node), &self.order_of(b.node)))
+        })?;
+        let order = self.order_of(best.node);
+        let mut plans = Vec::with_capacity(order.len());
+        let mut node = best.node;
+        while node != NO_NODE {
+            plans.push(self.nodes[node as usize].plan);
+            node = self.nodes[node as usize].parent;
+        }
+        plans.reverse();
+        Some(Solution { order, cost_q: best.cost, plans })
+    }
+}
+
+/// How many vehicles of `lane` a label has placed.
+fn placed_on(label: &Label, lane: usize, nodes: &[Node], pb: &Problem) -> usize {
+    let last = label.lane_last[lane];
+    if last == NO_NODE {
+        0
+    } else {
+        let v = nodes[last as usize].vehicle;
+        pb.lanes[lane].iter().position(|&i| i == v).map_or(0, |p| p + 1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn cand(id: &str, lane: usize, distance_m: f64, speed_mps: f64) -> Candidate {
+        Candidate { id: id.into(), lane, distance_m, speed_mps, xi: 0.0 }
+    }
+
+    fn ids(pb: &Problem, s: &Solution) -> Vec<String> {
+        s.order.iter().map(|&i| pb.candidates()[i].id.to_string()).collect()
+    }
+
+    #[test]
+    fn slow_vehicle_near_the_point_yields_to_fast_one_far_away() {
+        let pb = Problem::new(vec![cand("slow", 0, 8.0, 0.3), cand("fast", 1, 30.0, 8.0)], Params::default()).unwrap();
+        let best = pb.solve(Method::Dp).unwrap();
+        assert_eq!(ids(&pb, &best), ["fast", "slow"]);
+        // and it is the expensive alternative that is avoided, not a tie
+        let other = pb.evaluate(&[0, 1]).unwrap();
+        assert!(other.cost_q > best.cost_q + (1.0 / pb.params().cost_quantum) as i64);
+    }
+
+    #[test]
+    fn vehicle_inside_the_zone_goes_first() {
+        let pb = Problem::new(vec![cand("fast", 1, 30.0, 6.0), cand("inside", 0, 3.0, 1.0)], Params::default()).unwrap();
+        assert_eq!(ids(&pb, &pb.solve(Method::Dp).unwrap()), ["inside", "fast"]);
+        // the other order is infeasible: an occupant cannot be made to wait
+        assert!(pb.evaluate(&[0, 1]).is_none());
+    }
+
+    #[test]
+    fn symmetric_tie_breaks_on_id() {
+        let pb = Problem::new(vec![cand("b", 0, 20.0, 3.0), cand("a", 1, 20.0, 3.0)], Params::default()).unwrap();
+        let (best, second) = pb.solve_with_runner_up(Method::Dp);
+        let (best, second) = (best.unwrap(), second.unwrap());
+        assert_eq!(best.cost_q, second.cost_q, "a real tie");
+        assert_eq!(ids(&pb, &best), ["a", "b"]);
+    }
+
+    #[test]
+    fn bad_candidates_are_rejected_with_names() {
+        let e = Problem::new(vec![cand("a", 0, 10.0, 3.0), cand("a", 1, 10.0, 3.0)], Params::default()).unwrap_err();
+        assert_eq!(e, SolveError::DuplicateId("a".into()));
+        let e = Problem::new(vec![cand("a", 0, -1.0, 3.0)], Params::default()).unwrap_err();
+        assert!(e.to_string().contains("distance_m = -1"), "{e}");
+        let e = Problem::new(vec![cand("a", 0, 1.0, f64::NAN)], Params::default()).unwrap_err();
+        assert!(e.to_string().contains("speed_mps = NaN"), "{e}");
+        let e = Problem::new(vec![cand("a", 0, 10.0, 3.0), cand("b", 0, 12.0, 3.0)], Params::default()).unwrap_err();
+        assert!(matches!(e, SolveError::Overlap { .. }), "{e}");
+    }
+
+    /// Random snapshots: up to `max_n` vehicles on up to 4 lanes, values on
+    /// a coarse grid so that exact ties (equal vehicles on different lanes)
+    /// are frequent.
+    fn problem(max_n: usize) -> impl Strategy<Value = Problem> {
+        let vehicle = (0usize..4, 0u32..8, 0u32..9, prop::bool::weighted(0.3));
+        prop::collection::vec(vehicle, 1..=max_n).prop_map(|vs| {
+            let mut per_lane = [0.0f64; 4];
+            let cands = vs
+                .into_iter()
+                .enumerate()
+                .map(|(k, (lane, gap, speed, coarse))| {
+                    // Same-lane vehicles queue 6..20 m apart; the first of a
+                    // lane is 2..30 m from the point.
+                    let step = if coarse { 2.0 * (gap / 2) as f64 } else { gap as f64 * 1.7 };
+                    let d = if per_lane[lane] == 0.0 { 2.0 + step * 4.0 } else { per_lane[lane] + 6.0 + step * 2.0 };
+                    per_lane[lane] = d;
+                    let v = if coarse { (speed / 3 * 3) as f64 } else { speed as f64 * 0.9 };
+                    cand(&format!("v{k}"), lane, d, v)
+                })
+                .collect();
+            Problem::new(cands, Params::default()).expect("generated problems are valid")
+        })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2000))]
+
+        /// The DP's order and cost equal brute force's, including the
+        /// tie-break, and so does the runner-up.
+        #[test]
+        fn dp_equals_brute_force(pb in problem(7)) {
+            let (dp, dp2) = pb.solve_with_runner_up(Method::Dp);
+            let bf = pb.solve(Method::Brute);
+            prop_assert_eq!(dp.as_ref().map(|s| (&s.order, s.cost_q)), bf.as_ref().map(|s| (&s.order, s.cost_q)));
+            // The full enumeration, sorted, is the reference for both places.
+            let all = pb.all_orders();
+            let feasible: Vec<(Vec<usize>, i64)> =
+                all.into_iter().filter_map(|(o, s)| s.map(|s| (o, s.cost_q))).take(2).collect();
+            prop_assert_eq!(dp.map(|s| (s.order, s.cost_q)), feasible.first().cloned());
+            prop_assert_eq!(dp2.map(|s| (s.order, s.cost_q)), feasible.get(1).cloned());
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+
+        /// Raising one vehicle's ξ can only move it earlier.
+        #[test]
+        fn more_slack_never_moves_a_vehicle_later(pb in problem(6), pick in 0usize..6, xi in 0.01f64..5.0) {
+            let i = pick % pb.candidates().len();
+            let Some(base) = pb.solve(Method::Dp) else { return Ok(()) };
+            let mut cands = pb.candidates().to_vec();
+            cands[i].xi += xi;
+            let raised = Problem::new(cands, *pb.params()).unwrap();
+            let new = raised.solve(Method::Dp).expect("same feasibility");
+            let pos = |s: &Solution| s.order.iter().position(|&k| k == i);
+            prop_assert!(pos(&new) <= pos(&base), "{:?} -> {:?}", base.order, new.order);
+        }
+
+        /// A follower never overtakes its leader, and keeps the gap at
+        /// every instant of its plan.
+        #[test]
+        fn followers_never_overtake(pb in problem(6)) {
+            let Some(best) = pb.solve(Method::Dp) else { return Ok(()) };
+            prop_assert!(pb.is_lane_consistent(&best.order));
+            let p = pb.params();
+            for (k, &f) in best.order.iter().enumerate() {
+                let lane = pb.candidates()[f].lane;
+                let Some(lk) = best.order[..k].iter().rposition(|&j| pb.candidates()[j].lane == lane) else { continue };
+                let l = best.order[lk];
+                let offset = pb.candidates()[f].distance_m - pb.candidates()[l].distance_m;
+                let (lt, ft) = (best.plans[lk].trajectory(), best.plans[k].trajectory());
+                let need = p.gap_min_m.min(offset - p.length_m) - 1e-6;
+                let t_end = best.plans[k].t_out + 5.0;
+                for s in 0..=2000 {
+                    let t = t_end * s as f64 / 2000.0;
+                    let gap = lt.at(t).s + offset - ft.at(t).s - p.length_m;
+                    prop_assert!(gap >= need, "gap {} < {} at t={}", gap, need, t);
+                }
+            }
+        }
+    }
+}
