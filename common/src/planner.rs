@@ -245,17 +245,31 @@ pub fn plan(a: &Approach, t_req: f64, leader: Option<Leader<'_>>, p: &Params) ->
     // that rounding can never repeat a candidate.
     let start = t_req.max(t_start);
     let mut k = (start / q).ceil() as i64;
-    let mut t = if t_req <= t_start { t_start } else { (k as f64 * q).max(t_start) };
+    let mut t = if t_req <= t_start {
+        t_start
+    } else {
+        (k as f64 * q).max(t_start)
+    };
+    let leader_tr = leader.map(|l| (l.plan.trajectory(), l.offset_m));
+    let check = match (&leader_tr, gap_req) {
+        (Some((tr, off)), Some(g)) => Some((tr, *off, g)),
+        _ => None,
+    };
+    let stop = stop_shape(x, v0, v_lo, rest_cap, check, p);
     while t <= horizon {
-        if let Some(plan) = best_branch(x, v0, t, v_lo, v_hi, rest_cap, occ, p) {
-            let ok = match (leader, gap_req) {
-                (Some(l), Some(g)) => {
-                    let own = plan.trajectory();
-                    own.min_gap_to(&l.plan.trajectory(), l.offset_m, plan.t_out) - p.length_m
-                        >= g - TOL
-                }
-                _ => true,
-            };
+        let direct = direct_plan(x, v0, t, v_lo, v_hi, occ, p);
+        let stopping = stop
+            .as_ref()
+            .and_then(|sh| stop_and_go_plan(sh, v0, t, occ));
+        // The cheaper branch first; the direct one on a tie.
+        let chosen = match (direct, stopping) {
+            (Some(d), Some(s)) => Some(if s.energy < d.energy { s } else { d }),
+            (d, s) => d.or(s),
+        };
+        if let Some(plan) = chosen {
+            let ok = check.is_none_or(|(lead, off, g)| {
+                plan.trajectory().min_gap_to(lead, off, plan.t_out) - p.length_m >= g - TOL
+            });
             if ok {
                 return Some(plan);
             }
@@ -266,27 +280,6 @@ pub fn plan(a: &Approach, t_req: f64, leader: Option<Leader<'_>>, p: &Params) ->
         t = k as f64 * q;
     }
     None
-}
-
-/// The cheaper of the direct and stop-and-go plans entering at `t`, if
-/// either is feasible; the direct one on a tie.
-#[allow(clippy::too_many_arguments)]
-fn best_branch(
-    x: f64,
-    v0: f64,
-    t: f64,
-    v_lo: f64,
-    v_hi: f64,
-    rest_cap: f64,
-    occ: f64,
-    p: &Params,
-) -> Option<Plan> {
-    let direct = direct_plan(x, v0, t, v_lo, v_hi, occ, p);
-    let stop = stop_and_go_plan(x, v0, t, v_lo, rest_cap, occ, p);
-    match (direct, stop) {
-        (Some(d), Some(s)) => Some(if s.energy < d.energy { s } else { d }),
-        (d, s) => d.or(s),
-    }
 }
 
 /// Direct approach: `u(t) = c1 + c2·t`, reaching `(x, v1)` at `t`.
@@ -339,17 +332,34 @@ fn direct_plan(
     })
 }
 
-/// Stop-and-go approach: brake to rest at `x1`, wait, accelerate from rest
-/// to `v1 = v_lo` over the remaining `x − x1`, entering at `t`.
-fn stop_and_go_plan(
+/// The shape of a stop-and-go approach, which does not depend on the entry
+/// time (only the wait at rest does).
+#[derive(Clone, Copy, Debug)]
+struct StopShape {
+    v1: f64,
+    x1: f64,
+    t1: f64,
+    t2: f64,
+    a0: f64,
+    jerk0: f64,
+    jerk2: f64,
+    energy: f64,
+}
+
+/// Chooses where a stop-and-go approach rests: the energy-optimal split of
+/// the distance (`v0^{3/2} : v1^{3/2}`) if the bounds and the leader allow
+/// it, else the nearest earlier resting place, on a fixed ladder of eight
+/// steps down to the shortest comfortable stop, whose braking phase keeps
+/// the gap to the leader. The choice is independent of the entry time, so
+/// the stop-and-go energy is one constant per call.
+fn stop_shape(
     x: f64,
     v0: f64,
-    t: f64,
     v1: f64,
     rest_cap: f64,
-    occ: f64,
+    leader: Option<(&Trajectory, f64, f64)>,
     p: &Params,
-) -> Option<Plan> {
+) -> Option<StopShape> {
     if v1 <= 0.0 {
         return None;
     }
@@ -363,41 +373,74 @@ fn stop_and_go_plan(
     if x1_min > x1_max + TOL {
         return None;
     }
-    // Unconstrained optimum splits the distance as v0^{3/2} : v1^{3/2}.
-    let x1 = (x * w0 / (w0 + w1)).clamp(x1_min, x1_max.max(x1_min));
-    let x2 = x - x1;
-    if x2 <= 0.0 {
-        return None;
-    }
-    let t1 = if v0 > 0.0 { 3.0 * x1 / v0 } else { 0.0 };
-    let t2 = 3.0 * x2 / v1;
-    if t + TOL < t1 + t2 {
-        return None;
-    }
-    let e1 = if v0 > 0.0 { v0 * v0 * v0 / x1 } else { 0.0 };
-    let energy = (4.0 / 9.0) * (e1 + v1 * v1 * v1 / x2);
-    let (a0, jerk0) = if v0 > 0.0 {
-        (
-            -(2.0 / 3.0) * v0 * v0 / x1,
-            (2.0 / 9.0) * v0 * v0 * v0 / (x1 * x1),
-        )
-    } else {
-        (0.0, 0.0)
+    let hi = (x * w0 / (w0 + w1)).clamp(x1_min, x1_max.max(x1_min));
+    let shape = |x1: f64| -> Option<StopShape> {
+        let x2 = x - x1;
+        if x2 <= 0.0 {
+            return None;
+        }
+        let moving = v0 > 0.0 && x1 > 0.0;
+        let (t1, a0, jerk0, e1) = if moving {
+            let t1 = 3.0 * x1 / v0;
+            (
+                t1,
+                -(2.0 / 3.0) * v0 * v0 / x1,
+                (2.0 / 9.0) * v0 * v0 * v0 / (x1 * x1),
+                v0 * v0 * v0 / x1,
+            )
+        } else {
+            (0.0, 0.0, 0.0, 0.0)
+        };
+        Some(StopShape {
+            v1,
+            x1,
+            t1,
+            t2: 3.0 * x2 / v1,
+            a0,
+            jerk0,
+            jerk2: (2.0 / 9.0) * v1 * v1 * v1 / (x2 * x2),
+            energy: (4.0 / 9.0) * (e1 + v1 * v1 * v1 / x2),
+        })
     };
+    let Some((lead, offset, gap)) = leader else {
+        return shape(hi);
+    };
+    const STEPS: u32 = 8;
+    for k in 0..=STEPS {
+        let x1 = hi - (hi - x1_min) * f64::from(k) / f64::from(STEPS);
+        let Some(sh) = shape(x1) else { continue };
+        let mut braking = Trajectory::new(v0);
+        braking.push(sh.t1, sh.a0, sh.jerk0);
+        // While braking and at rest: the leader never reverses, so the gap
+        // at rest is smallest when the vehicle has just stopped.
+        let ok = braking.min_gap_to(lead, offset, sh.t1) - p.length_m >= gap - TOL
+            && lead.at(sh.t1).s + offset - x1 - p.length_m >= gap - TOL;
+        if ok {
+            return Some(sh);
+        }
+    }
+    shape(hi)
+}
+
+/// The stop-and-go plan of `shape` entering at `t`, if there is time.
+fn stop_and_go_plan(shape: &StopShape, v0: f64, t: f64, occ: f64) -> Option<Plan> {
+    if t + TOL < shape.t1 + shape.t2 {
+        return None;
+    }
     Some(Plan {
         kind: PlanKind::StopAndGo,
         t_in: t,
-        t_out: t + occ / v1,
-        v_in: v1,
-        energy,
+        t_out: t + occ / shape.v1,
+        v_in: shape.v1,
+        energy: shape.energy,
         v0,
-        a0,
-        jerk0,
-        dur0: t1,
-        wait: (t - t1 - t2).max(0.0),
-        dur2: t2,
-        jerk2: (2.0 / 9.0) * v1 * v1 * v1 / (x2 * x2),
-        rest_at: x1,
+        a0: shape.a0,
+        jerk0: shape.jerk0,
+        dur0: shape.t1,
+        wait: (t - shape.t1 - shape.t2).max(0.0),
+        dur2: shape.t2,
+        jerk2: shape.jerk2,
+        rest_at: shape.x1,
     })
 }
 

@@ -151,10 +151,20 @@ impl Problem {
                 if value.is_finite() && ok {
                     Ok(())
                 } else {
-                    Err(SolveError::OutOfRange { id: c.id.clone(), field, value, allowed })
+                    Err(SolveError::OutOfRange {
+                        id: c.id.clone(),
+                        field,
+                        value,
+                        allowed,
+                    })
                 }
             };
-            range("distance_m", c.distance_m, c.distance_m >= 0.0, "a finite number >= 0".into())?;
+            range(
+                "distance_m",
+                c.distance_m,
+                c.distance_m >= 0.0,
+                "a finite number >= 0".into(),
+            )?;
             range(
                 "speed_mps",
                 c.speed_mps,
@@ -172,7 +182,10 @@ impl Problem {
         }
         for lane in &mut lanes {
             lane.sort_by(|&a, &b| {
-                candidates[a].distance_m.total_cmp(&candidates[b].distance_m).then_with(|| candidates[a].id.cmp(&candidates[b].id))
+                candidates[a]
+                    .distance_m
+                    .total_cmp(&candidates[b].distance_m)
+                    .then_with(|| candidates[a].id.cmp(&candidates[b].id))
             });
             for w in lane.windows(2) {
                 let spacing = candidates[w[1]].distance_m - candidates[w[0]].distance_m;
@@ -188,16 +201,31 @@ impl Problem {
         lanes.retain(|l| !l.is_empty());
         let approaches: Vec<Approach> = candidates
             .iter()
-            .map(|c| Approach { entry_m: c.distance_m - params.zone_half_m, speed_mps: c.speed_mps })
+            .map(|c| Approach {
+                entry_m: c.distance_m - params.zone_half_m,
+                speed_mps: c.speed_mps,
+            })
             .collect();
         let free: Vec<FreeEntry> = approaches.iter().map(|a| free_entry(a, &params)).collect();
         let mut by_key: Vec<usize> = (0..candidates.len()).collect();
-        by_key.sort_by(|&a, &b| free[a].t_in.total_cmp(&free[b].t_in).then_with(|| candidates[a].id.cmp(&candidates[b].id)));
+        by_key.sort_by(|&a, &b| {
+            free[a]
+                .t_in
+                .total_cmp(&free[b].t_in)
+                .then_with(|| candidates[a].id.cmp(&candidates[b].id))
+        });
         let mut rank = vec![0u32; candidates.len()];
         for (r, &i) in by_key.iter().enumerate() {
             rank[i] = r as u32;
         }
-        Ok(Self { candidates, approaches, free, rank, lanes, params })
+        Ok(Self {
+            candidates,
+            approaches,
+            free,
+            rank,
+            lanes,
+            params,
+        })
     }
 
     /// The candidates, quantized.
@@ -245,7 +273,9 @@ impl Problem {
                 return false;
             }
             seen[i] = true;
-            let Some(l) = self.lanes.iter().position(|lane| lane.contains(&i)) else { return false };
+            let Some(l) = self.lanes.iter().position(|lane| lane.contains(&i)) else {
+                return false;
+            };
             if self.lanes[l][next[l]] != i {
                 return false;
             }
@@ -264,24 +294,34 @@ impl Problem {
         let mut t_req = f64::NEG_INFINITY;
         for (k, &i) in order.iter().enumerate() {
             let lane = self.candidates[i].lane;
-            let leader = lane_last.get(&lane).map(|&pos| Leader { plan: &plans[pos], offset_m: self.leader_offset(order[pos], i) });
+            let leader = lane_last.get(&lane).map(|&pos| Leader {
+                plan: &plans[pos],
+                offset_m: self.leader_offset(order[pos], i),
+            });
             let p = plan(&self.approaches[i], t_req, leader, &self.params)?;
             lane_last.insert(lane, k);
             cost += self.term(i, &p, n - k - 1);
             t_req = p.t_out + self.params.headway_s;
             plans.push(p);
         }
-        Some(Solution { order: order.to_vec(), cost_q: cost, plans })
+        Some(Solution {
+            order: order.to_vec(),
+            cost_q: cost,
+            plans,
+        })
     }
 
     /// Compares two orders' tie-break keys.
     fn key_cmp(&self, a: &[usize], b: &[usize]) -> Ordering {
-        a.iter().map(|&i| self.rank[i]).cmp(b.iter().map(|&i| self.rank[i]))
+        a.iter()
+            .map(|&i| self.rank[i])
+            .cmp(b.iter().map(|&i| self.rank[i]))
     }
 
     /// Whether solution `a` beats `b`: lower cost, then the tie-break.
     fn better(&self, a: &Solution, b: &Solution) -> bool {
-        a.cost_q < b.cost_q || (a.cost_q == b.cost_q && self.key_cmp(&a.order, &b.order) == Ordering::Less)
+        a.cost_q < b.cost_q
+            || (a.cost_q == b.cost_q && self.key_cmp(&a.order, &b.order) == Ordering::Less)
     }
 
     /// Every lane-consistent order, in lexicographic index order.
@@ -312,11 +352,14 @@ impl Problem {
     /// Every lane-consistent order with its evaluation, best first
     /// (infeasible ones last).
     pub fn all_orders(&self) -> Vec<(Vec<usize>, Option<Solution>)> {
-        let mut all: Vec<(Vec<usize>, Option<Solution>)> =
-            self.lane_consistent_orders().into_iter().map(|o| {
+        let mut all: Vec<(Vec<usize>, Option<Solution>)> = self
+            .lane_consistent_orders()
+            .into_iter()
+            .map(|o| {
                 let s = self.evaluate(&o);
                 (o, s)
-            }).collect();
+            })
+            .collect();
         all.sort_by(|(oa, a), (ob, b)| match (a, b) {
             (Some(a), Some(b)) => a.cost_q.cmp(&b.cost_q).then_with(|| self.key_cmp(oa, ob)),
             (Some(_), None) => Ordering::Less,
@@ -329,12 +372,19 @@ impl Problem {
     /// The least-action order, with `prefix` forced first and, if `forbid`
     /// is given, that vehicle not in the position right after the prefix.
     /// `None` when no such order is feasible.
-    pub fn solve_constrained(&self, method: Method, prefix: &[usize], forbid: Option<usize>) -> Option<Solution> {
+    pub fn solve_constrained(
+        &self,
+        method: Method,
+        prefix: &[usize],
+        forbid: Option<usize>,
+    ) -> Option<Solution> {
         match method {
             Method::Brute => {
                 let mut best: Option<Solution> = None;
                 for o in self.lane_consistent_orders() {
-                    if !o.starts_with(prefix) || (forbid.is_some() && o.get(prefix.len()).copied() == forbid) {
+                    if !o.starts_with(prefix)
+                        || (forbid.is_some() && o.get(prefix.len()).copied() == forbid)
+                    {
                         continue;
                     }
                     if let Some(s) = self.evaluate(&o) {
@@ -357,7 +407,9 @@ impl Problem {
     /// The best and the second-best order (Lawler's partition of the orders
     /// that differ from the best).
     pub fn solve_with_runner_up(&self, method: Method) -> (Option<Solution>, Option<Solution>) {
-        let Some(best) = self.solve(method) else { return (None, None) };
+        let Some(best) = self.solve(method) else {
+            return (None, None);
+        };
         let mut second: Option<Solution> = None;
         for k in 0..best.order.len() {
             if let Some(s) = self.solve_constrained(method, &best.order[..k], Some(best.order[k])) {
@@ -408,7 +460,11 @@ impl<'a> Dp<'a> {
             weights.push(w);
             w *= lane.len() + 1;
         }
-        Self { pb, nodes: Vec::new(), weights }
+        Self {
+            pb,
+            nodes: Vec::new(),
+            weights,
+        }
     }
 
     fn order_of(&self, mut node: u32) -> Vec<usize> {
@@ -439,20 +495,36 @@ impl<'a> Dp<'a> {
     fn extend(&mut self, label: &Label, lane: usize, placed: usize) -> Option<Label> {
         let pb = self.pb;
         let i = pb.lanes[lane][placed_on(label, lane, &self.nodes, pb)];
-        let t_req = if label.node == NO_NODE { f64::NEG_INFINITY } else { label.t_out + pb.params.headway_s };
+        let t_req = if label.node == NO_NODE {
+            f64::NEG_INFINITY
+        } else {
+            label.t_out + pb.params.headway_s
+        };
         let leader_node = label.lane_last[lane];
         let leader = (leader_node != NO_NODE).then(|| {
             let ln = &self.nodes[leader_node as usize];
-            Leader { plan: &ln.plan, offset_m: pb.leader_offset(ln.vehicle, i) }
+            Leader {
+                plan: &ln.plan,
+                offset_m: pb.leader_offset(ln.vehicle, i),
+            }
         });
         let p = plan(&pb.approaches[i], t_req, leader, &pb.params)?;
         let n = pb.candidates.len();
         let cost = label.cost + pb.term(i, &p, n - placed - 1);
-        self.nodes.push(Node { vehicle: i, plan: p, parent: label.node });
+        self.nodes.push(Node {
+            vehicle: i,
+            plan: p,
+            parent: label.node,
+        });
         let node = (self.nodes.len() - 1) as u32;
         let mut lane_last = label.lane_last.clone();
         lane_last[lane] = node;
-        Some(Label { cost, t_out: p.t_out, node, lane_last })
+        Some(Label {
+            cost,
+            t_out: p.t_out,
+            node,
+            lane_last,
+        })
     }
 
     /// Whether `a` dominates `b` in a state with per-lane `counts`.
@@ -465,8 +537,17 @@ impl<'a> Dp<'a> {
         // on the exit time, and its follower's cost need not be monotone in
         // that plan (found by the property test against brute force). There,
         // only equal exit times are comparable.
-        let pair_ahead = self.pb.lanes.iter().zip(counts).any(|(lane, &c)| lane.len() >= c + 2);
-        if if pair_ahead { a.t_out.to_bits() != b.t_out.to_bits() } else { a.t_out > b.t_out } {
+        let pair_ahead = self
+            .pb
+            .lanes
+            .iter()
+            .zip(counts)
+            .any(|(lane, &c)| lane.len() >= c + 2);
+        if if pair_ahead {
+            a.t_out.to_bits() != b.t_out.to_bits()
+        } else {
+            a.t_out > b.t_out
+        } {
             return false;
         }
         for (l, lane) in self.pb.lanes.iter().enumerate() {
@@ -477,7 +558,11 @@ impl<'a> Dp<'a> {
                 }
             }
         }
-        a.cost < b.cost || self.pb.key_cmp(&self.order_of(a.node), &self.order_of(b.node)) != Ordering::Greater
+        a.cost < b.cost
+            || self
+                .pb
+                .key_cmp(&self.order_of(a.node), &self.order_of(b.node))
+                != Ordering::Greater
     }
 
     fn insert(&self, labels: &mut Vec<Label>, new: Label, counts: &[usize]) {
@@ -492,7 +577,12 @@ impl<'a> Dp<'a> {
         let pb = self.pb;
         let n_lanes = pb.lanes.len();
         let n_states: usize = pb.lanes.iter().map(|l| l.len() + 1).product();
-        let mut start = Label { cost: 0, t_out: f64::NEG_INFINITY, node: NO_NODE, lane_last: vec![NO_NODE; n_lanes] };
+        let mut start = Label {
+            cost: 0,
+            t_out: f64::NEG_INFINITY,
+            node: NO_NODE,
+            lane_last: vec![NO_NODE; n_lanes],
+        };
         let mut state = 0usize;
         // The forced prefix, placed in order.
         for (k, &i) in prefix.iter().enumerate() {
@@ -534,7 +624,9 @@ impl<'a> Dp<'a> {
         }
         let finals = std::mem::take(&mut table[full]);
         let best = finals.into_iter().min_by(|a, b| {
-            a.cost.cmp(&b.cost).then_with(|| pb.key_cmp(&self.order_of(a.node), &self.order_of(b.node)))
+            a.cost
+                .cmp(&b.cost)
+                .then_with(|| pb.key_cmp(&self.order_of(a.node), &self.order_of(b.node)))
         })?;
         let order = self.order_of(best.node);
         let mut plans = Vec::with_capacity(order.len());
@@ -544,7 +636,11 @@ impl<'a> Dp<'a> {
             node = self.nodes[node as usize].parent;
         }
         plans.reverse();
-        Some(Solution { order, cost_q: best.cost, plans })
+        Some(Solution {
+            order,
+            cost_q: best.cost,
+            plans,
+        })
     }
 }
 
@@ -555,7 +651,10 @@ fn placed_on(label: &Label, lane: usize, nodes: &[Node], pb: &Problem) -> usize 
         0
     } else {
         let v = nodes[last as usize].vehicle;
-        pb.lanes[lane].iter().position(|&i| i == v).map_or(0, |p| p + 1)
+        pb.lanes[lane]
+            .iter()
+            .position(|&i| i == v)
+            .map_or(0, |p| p + 1)
     }
 }
 
@@ -565,16 +664,29 @@ mod tests {
     use proptest::prelude::*;
 
     fn cand(id: &str, lane: usize, distance_m: f64, speed_mps: f64) -> Candidate {
-        Candidate { id: id.into(), lane, distance_m, speed_mps, xi: 0.0 }
+        Candidate {
+            id: id.into(),
+            lane,
+            distance_m,
+            speed_mps,
+            xi: 0.0,
+        }
     }
 
     fn ids(pb: &Problem, s: &Solution) -> Vec<String> {
-        s.order.iter().map(|&i| pb.candidates()[i].id.to_string()).collect()
+        s.order
+            .iter()
+            .map(|&i| pb.candidates()[i].id.to_string())
+            .collect()
     }
 
     #[test]
     fn slow_vehicle_near_the_point_yields_to_fast_one_far_away() {
-        let pb = Problem::new(vec![cand("slow", 0, 8.0, 0.3), cand("fast", 1, 30.0, 8.0)], Params::default()).unwrap();
+        let pb = Problem::new(
+            vec![cand("slow", 0, 8.0, 0.3), cand("fast", 1, 30.0, 8.0)],
+            Params::default(),
+        )
+        .unwrap();
         let best = pb.solve(Method::Dp).unwrap();
         assert_eq!(ids(&pb, &best), ["fast", "slow"]);
         // and it is the expensive alternative that is avoided, not a tie
@@ -584,7 +696,11 @@ mod tests {
 
     #[test]
     fn vehicle_inside_the_zone_goes_first() {
-        let pb = Problem::new(vec![cand("fast", 1, 30.0, 6.0), cand("inside", 0, 3.0, 1.0)], Params::default()).unwrap();
+        let pb = Problem::new(
+            vec![cand("fast", 1, 30.0, 6.0), cand("inside", 0, 3.0, 1.0)],
+            Params::default(),
+        )
+        .unwrap();
         assert_eq!(ids(&pb, &pb.solve(Method::Dp).unwrap()), ["inside", "fast"]);
         // the other order is infeasible: an occupant cannot be made to wait
         assert!(pb.evaluate(&[0, 1]).is_none());
@@ -592,7 +708,11 @@ mod tests {
 
     #[test]
     fn symmetric_tie_breaks_on_id() {
-        let pb = Problem::new(vec![cand("b", 0, 20.0, 3.0), cand("a", 1, 20.0, 3.0)], Params::default()).unwrap();
+        let pb = Problem::new(
+            vec![cand("b", 0, 20.0, 3.0), cand("a", 1, 20.0, 3.0)],
+            Params::default(),
+        )
+        .unwrap();
         let (best, second) = pb.solve_with_runner_up(Method::Dp);
         let (best, second) = (best.unwrap(), second.unwrap());
         assert_eq!(best.cost_q, second.cost_q, "a real tie");
@@ -601,13 +721,21 @@ mod tests {
 
     #[test]
     fn bad_candidates_are_rejected_with_names() {
-        let e = Problem::new(vec![cand("a", 0, 10.0, 3.0), cand("a", 1, 10.0, 3.0)], Params::default()).unwrap_err();
+        let e = Problem::new(
+            vec![cand("a", 0, 10.0, 3.0), cand("a", 1, 10.0, 3.0)],
+            Params::default(),
+        )
+        .unwrap_err();
         assert_eq!(e, SolveError::DuplicateId("a".into()));
         let e = Problem::new(vec![cand("a", 0, -1.0, 3.0)], Params::default()).unwrap_err();
         assert!(e.to_string().contains("distance_m = -1"), "{e}");
         let e = Problem::new(vec![cand("a", 0, 1.0, f64::NAN)], Params::default()).unwrap_err();
         assert!(e.to_string().contains("speed_mps = NaN"), "{e}");
-        let e = Problem::new(vec![cand("a", 0, 10.0, 3.0), cand("b", 0, 12.0, 3.0)], Params::default()).unwrap_err();
+        let e = Problem::new(
+            vec![cand("a", 0, 10.0, 3.0), cand("b", 0, 12.0, 3.0)],
+            Params::default(),
+        )
+        .unwrap_err();
         assert!(matches!(e, SolveError::Overlap { .. }), "{e}");
     }
 
@@ -624,10 +752,22 @@ mod tests {
                 .map(|(k, (lane, gap, speed, coarse))| {
                     // Same-lane vehicles queue 6..20 m apart; the first of a
                     // lane is 2..30 m from the point.
-                    let step = if coarse { 2.0 * (gap / 2) as f64 } else { gap as f64 * 1.7 };
-                    let d = if per_lane[lane] == 0.0 { 2.0 + step * 4.0 } else { per_lane[lane] + 6.0 + step * 2.0 };
+                    let step = if coarse {
+                        2.0 * (gap / 2) as f64
+                    } else {
+                        gap as f64 * 1.7
+                    };
+                    let d = if per_lane[lane] == 0.0 {
+                        2.0 + step * 4.0
+                    } else {
+                        per_lane[lane] + 6.0 + step * 2.0
+                    };
                     per_lane[lane] = d;
-                    let v = if coarse { (speed / 3 * 3) as f64 } else { speed as f64 * 0.9 };
+                    let v = if coarse {
+                        (speed / 3 * 3) as f64
+                    } else {
+                        speed as f64 * 0.9
+                    };
                     cand(&format!("v{k}"), lane, d, v)
                 })
                 .collect();

@@ -1,1 +1,5 @@
-fn main() {}
+//! `etiquette`: see the library's documentation.
+
+fn main() -> std::process::ExitCode {
+    etiquette_launch::main_entry()
+}
