@@ -16,17 +16,27 @@
 //!   entry time.
 //! - [`solver`]: the least-action cost `J(R)` and the exact solvers (dynamic
 //!   program and brute force).
+//! - [`wire`]: the messages of a run and their codec.
+//! - [`keys`]: key expressions under a versioned root, and spatial cells.
+//! - [`consensus`]: one agent's decision at a conflict point from a shared
+//!   snapshot (coupled group, committed prefix, order).
 //! - [`snapshot`]: the `etiquette solve` input format and its validation.
+//! - [`scenario`]: the scenario format (network, flows, sensing, params),
+//!   its validation, and the seeded demand draw.
 
+pub mod consensus;
 pub mod dynamics;
 pub mod id;
+pub mod keys;
 pub mod params;
 pub mod planner;
 pub mod road;
+pub mod scenario;
 pub mod separation;
 pub mod snapshot;
 pub mod solver;
 pub mod trajectory;
+pub mod wire;
 
 pub use id::VehicleId;
 pub use params::Params;

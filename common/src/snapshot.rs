@@ -145,6 +145,13 @@ impl Snapshot {
                     allowed: format!("a unique id (vehicles[{j}] has it too)"),
                 });
             }
+            if !(v.distance_m >= 0.0) {
+                return Err(SnapshotError::Field {
+                    field: format!("vehicles[{k}].distance_m"),
+                    value: v.distance_m.to_string(),
+                    allowed: "a finite number >= 0 (from the front to the conflict point)".into(),
+                });
+            }
             let lane = match lanes.iter().position(|l| *l == v.lane) {
                 Some(i) => i,
                 None => {

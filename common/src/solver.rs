@@ -159,11 +159,14 @@ impl Problem {
                     })
                 }
             };
+            // A vehicle whose front is past the point but whose rear is
+            // still in the zone has a negative distance, down to −(z + L).
+            let rear_out = -(params.zone_half_m + params.length_m);
             range(
                 "distance_m",
                 c.distance_m,
-                c.distance_m >= 0.0,
-                "a finite number >= 0".into(),
+                c.distance_m > rear_out,
+                format!("a finite number > {rear_out} (the rear still in the zone)"),
             )?;
             range(
                 "speed_mps",
@@ -727,8 +730,8 @@ mod tests {
         )
         .unwrap_err();
         assert_eq!(e, SolveError::DuplicateId("a".into()));
-        let e = Problem::new(vec![cand("a", 0, -1.0, 3.0)], Params::default()).unwrap_err();
-        assert!(e.to_string().contains("distance_m = -1"), "{e}");
+        let e = Problem::new(vec![cand("a", 0, -10.0, 3.0)], Params::default()).unwrap_err();
+        assert!(e.to_string().contains("distance_m = -10"), "{e}");
         let e = Problem::new(vec![cand("a", 0, 1.0, f64::NAN)], Params::default()).unwrap_err();
         assert!(e.to_string().contains("speed_mps = NaN"), "{e}");
         let e = Problem::new(

@@ -1,0 +1,247 @@
+//! One agent's decision at one conflict point, from a shared snapshot.
+//!
+//! [`decide`] is what makes "same view, same order" work: it is a pure
+//! function of the observed states (the beacons of one tick, including the
+//! deciding agent's own *published* state), so every agent that sees the
+//! same snapshot computes the same coupled group, the same committed prefix
+//! and the same order, bit for bit. Nothing here remembers anything between
+//! calls; a rule fed by private memory (hysteresis, how long one has waited)
+//! would make agents disagree.
+//!
+//! - **Candidates**: vehicles on either route of the point whose rear has not
+//!   left the zone, within `horizon_m` of the point, at most
+//!   [`MAX_COUPLED`] of them nearest first (so the group is a set of lane
+//!   prefixes, as the solver needs).
+//! - **Committed**: a vehicle that can no longer comfortably stop before the
+//!   zone (`v²/(2·b_comf) ≥ x`), is within [`COMMIT_WITHIN_S`] of the
+//!   entry, or is inside; and everything ahead of a committed vehicle on its
+//!   lane. Committed vehicles are a fixed prefix of the order, by expected
+//!   entry (then id), lane order kept.
+//! - **Order**: least action (the exact DP) or first-come-first-served by
+//!   free entry time, with the same planner.
+
+use serde::{Deserialize, Serialize};
+
+use crate::planner::Plan;
+use crate::solver::{Candidate, Method, Problem, Solution};
+use crate::{Params, VehicleId};
+
+/// Most vehicles coupled at one point; the nearest are kept.
+pub const MAX_COUPLED: usize = 10;
+
+/// A vehicle this close (s) to its zone entry is committed.
+pub const COMMIT_WITHIN_S: f64 = 1.0;
+
+/// How an agent orders the coupled vehicles.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Policy {
+    /// The least-action order (the model).
+    LeastAction,
+    /// First come, first served by free entry time (the baseline).
+    Fcfs,
+}
+
+/// A vehicle as observed in a snapshot.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Observed {
+    /// Who.
+    pub id: VehicleId,
+    /// Route index.
+    pub route: usize,
+    /// Route distance of the front (m).
+    pub s: f64,
+    /// Speed (m/s).
+    pub v: f64,
+}
+
+/// A conflict point between two routes.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ConflictPoint {
+    /// The two routes.
+    pub routes: [usize; 2],
+    /// Route distance (m) of the point along each.
+    pub at: [f64; 2],
+}
+
+impl ConflictPoint {
+    /// The point's route distance on `route`, if the point is on it.
+    pub fn at_on(&self, route: usize) -> Option<f64> {
+        self.routes.iter().position(|&r| r == route).map(|i| self.at[i])
+    }
+}
+
+/// The outcome of one decision.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Decision {
+    /// The coupled vehicles, nearest first.
+    pub coupled: Vec<VehicleId>,
+    /// How many of `order`'s first vehicles were committed (a fixed prefix).
+    pub committed: usize,
+    /// The chosen order, first to cross first.
+    pub order: Vec<VehicleId>,
+    /// Its cost `J̃`.
+    pub cost: f64,
+    /// The runner-up's cost, if another order is feasible.
+    pub runner_up_cost: Option<f64>,
+    /// The deciding vehicle's plan, relative to the snapshot time.
+    pub plan: Plan,
+    /// Whether the deciding vehicle is itself committed.
+    pub me_committed: bool,
+}
+
+/// Whether a vehicle `x` m from the zone entry at `v` m/s is committed.
+pub fn is_committed(x: f64, v: f64, p: &Params) -> bool {
+    x <= 0.0 || v * v / (2.0 * p.b_comf_mps2) >= x || (v > 0.0 && x / v <= COMMIT_WITHIN_S)
+}
+
+/// Decides the order at `point` for vehicle `me`, from `observed` (which
+/// must include `me`). `None` when `me` is not a candidate at the point
+/// (not on its routes, already out, or beyond the horizon) or when no
+/// feasible order exists (the caller's shield then stops the vehicle).
+pub fn decide(
+    me: &VehicleId,
+    observed: &[Observed],
+    point: &ConflictPoint,
+    horizon_m: f64,
+    params: &Params,
+    policy: Policy,
+) -> Option<Decision> {
+    let rear_out = params.zone_half_m + params.length_m;
+    let mut cands: Vec<Candidate> = observed
+        .iter()
+        .filter_map(|o| {
+            let d = point.at_on(o.route)? - o.s;
+            (d > -rear_out + 1e-6 && d <= horizon_m).then(|| Candidate {
+                id: o.id.clone(),
+                lane: point.routes.iter().position(|&r| r == o.route).unwrap_or(0),
+                distance_m: d,
+                speed_mps: o.v.clamp(0.0, params.v_max_mps),
+                xi: params.xi,
+            })
+        })
+        .collect();
+    cands.sort_by(|a, b| a.distance_m.total_cmp(&b.distance_m).then_with(|| a.id.cmp(&b.id)));
+    cands.truncate(MAX_COUPLED);
+    if !cands.iter().any(|c| &c.id == me) {
+        return None;
+    }
+    let pb = Problem::new(cands, *params).ok()?;
+    let cs = pb.candidates();
+    let n = cs.len();
+    // Committed vehicles, closed under "everything ahead on my lane".
+    let mut committed = vec![false; n];
+    for (i, c) in cs.iter().enumerate() {
+        if is_committed(c.distance_m - params.zone_half_m, c.speed_mps, params) {
+            committed[i] = true;
+            for (j, o) in cs.iter().enumerate() {
+                if o.lane == c.lane && o.distance_m < c.distance_m {
+                    committed[j] = true;
+                }
+            }
+        }
+    }
+    let eta = |i: usize| {
+        let x = cs[i].distance_m - params.zone_half_m;
+        if x <= 0.0 {
+            x - 1e6
+        } else {
+            x / cs[i].speed_mps.max(0.1)
+        }
+    };
+    let prefix = lane_consistent_by(&pb, &(0..n).filter(|&i| committed[i]).collect::<Vec<_>>(), eta);
+    let (best, second) = match policy {
+        Policy::LeastAction => {
+            let best = pb.solve_constrained(Method::Dp, &prefix, None).or_else(|| pb.solve(Method::Dp))?;
+            let second = runner_up(&pb, &best, prefix.len());
+            (best, second)
+        }
+        Policy::Fcfs => {
+            let all: Vec<usize> = (0..n).collect();
+            let rest: Vec<usize> = lane_consistent_by(&pb, &all, |i| pb.free_entry_s(i))
+                .into_iter()
+                .filter(|i| !prefix.contains(i))
+                .collect();
+            let order: Vec<usize> = prefix.iter().chain(&rest).copied().collect();
+            let best = pb.evaluate(&order).or_else(|| pb.solve(Method::Dp))?;
+            (best, None)
+        }
+    };
+    let me_index = best.order.iter().position(|&i| &cs[i].id == me)?;
+    let me_i = best.order[me_index];
+    Some(Decision {
+        coupled: cs.iter().map(|c| c.id.clone()).collect(),
+        committed: prefix.len(),
+        order: best.order.iter().map(|&i| cs[i].id.clone()).collect(),
+        cost: pb.cost_value(best.cost_q),
+        runner_up_cost: second.map(|s| pb.cost_value(s.cost_q)),
+        plan: best.plans[me_index],
+        me_committed: committed[me_i],
+    })
+}
+
+/// The runner-up among orders that keep the committed prefix.
+fn runner_up(pb: &Problem, best: &Solution, fixed: usize) -> Option<Solution> {
+    (fixed..best.order.len())
+        .filter_map(|k| pb.solve_constrained(Method::Dp, &best.order[..k], Some(best.order[k])))
+        .min_by_key(|s| s.cost_q)
+}
+
+/// `subset` ordered by `key` (then id), keeping every lane's queue order:
+/// repeatedly take the lane head with the smallest key.
+fn lane_consistent_by(pb: &Problem, subset: &[usize], key: impl Fn(usize) -> f64) -> Vec<usize> {
+    let cs = pb.candidates();
+    let mut left: Vec<usize> = subset.to_vec();
+    let mut out = Vec::with_capacity(left.len());
+    while !left.is_empty() {
+        // lane heads: no other remaining vehicle of the same lane is nearer
+        let head = left
+            .iter()
+            .copied()
+            .filter(|&i| !left.iter().any(|&j| cs[j].lane == cs[i].lane && cs[j].distance_m < cs[i].distance_m))
+            .min_by(|&a, &b| key(a).total_cmp(&key(b)).then_with(|| cs[a].id.cmp(&cs[b].id)));
+        let Some(h) = head else { break };
+        out.push(h);
+        left.retain(|&i| i != h);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn obs(id: &str, route: usize, s: f64, v: f64) -> Observed {
+        Observed { id: id.into(), route, s, v }
+    }
+
+    const POINT: ConflictPoint = ConflictPoint { routes: [0, 1], at: [18.25, 21.75] };
+
+    #[test]
+    fn every_agent_computes_the_same_order() {
+        let snap = vec![obs("a", 0, 2.0, 3.0), obs("b", 1, 4.0, 2.0), obs("c", 0, -6.0, 3.5), obs("d", 1, -5.0, 4.0)];
+        let p = Params::default();
+        let orders: Vec<Vec<VehicleId>> = ["a", "b", "c", "d"]
+            .iter()
+            .filter_map(|me| decide(&(*me).into(), &snap, &POINT, 60.0, &p, Policy::LeastAction))
+            .map(|d| d.order)
+            .collect();
+        assert!(orders.len() >= 3);
+        assert!(orders.windows(2).all(|w| w[0] == w[1]), "{orders:?}");
+    }
+
+    #[test]
+    fn committed_vehicles_lead_and_fcfs_follows_arrival() {
+        let p = Params::default();
+        // "a" is 1.5 m from the zone at 4 m/s: it cannot stop comfortably.
+        let snap = vec![obs("a", 0, 18.25 - 4.8 - 1.5, 4.0), obs("b", 1, 10.0, 0.0)];
+        let d = decide(&"b".into(), &snap, &POINT, 60.0, &p, Policy::LeastAction).unwrap();
+        assert_eq!(d.committed, 1);
+        assert_eq!(d.order[0].as_str(), "a");
+        let f = decide(&"b".into(), &snap, &POINT, 60.0, &p, Policy::Fcfs).unwrap();
+        assert_eq!(f.order[0].as_str(), "a");
+        // a vehicle beyond the horizon or past the zone is not a candidate
+        assert!(decide(&"b".into(), &snap, &POINT, 5.0, &p, Policy::LeastAction).is_none());
+        assert!(decide(&"a".into(), &[obs("a", 0, 40.0, 3.0)], &POINT, 60.0, &p, Policy::LeastAction).is_none());
+    }
+}

@@ -1,0 +1,175 @@
+//! Key expressions: built here and nowhere else.
+//!
+//! Everything of a run lives under `<root>/<run>/`, where the root is
+//! versioned (`etiquette/v1`) and the run prefix is unique per run, so that
+//! parallel runs and tests never hear each other.
+//!
+//! | key | from → to | body |
+//! | --- | --- | --- |
+//! | `<root>/<run>/clock` | world → all | [`crate::wire::Tick`] |
+//! | `<root>/<run>/odom/<id>` | world → agent `id` | [`crate::wire::Odometry`] |
+//! | `<root>/<run>/cmd/<id>` | agent → world | [`crate::wire::Command`] |
+//! | `<root>/<run>/cell/<cx>/<cy>/<id>` | agent → agents watching the cell | [`crate::wire::Beacon`] |
+//! | liveliness `<root>/<run>/alive/<id>` | agent | up / gone |
+
+use crate::VehicleId;
+
+/// The versioned root of every key.
+pub const ROOT: &str = "etiquette/v1";
+
+/// The key family a key belongs to, for auditing a run's traffic.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Family {
+    /// `clock`
+    Clock,
+    /// `odom/<id>`
+    Odometry(String),
+    /// `cmd/<id>`
+    Command(String),
+    /// `cell/<cx>/<cy>/<id>`
+    Cell(i64, i64, String),
+    /// `alive/<id>`
+    Alive(String),
+}
+
+/// The keys of one run.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Keys {
+    base: String,
+}
+
+impl Keys {
+    /// Keys under `<ROOT>/<run>`. `run` must be a valid key chunk
+    /// (no `/`, `*`, `$`, `#`, `?`), checked by [`valid_run_prefix`].
+    pub fn new(run: &str) -> Self {
+        Self { base: format!("{ROOT}/{run}") }
+    }
+
+    /// `<root>/<run>`.
+    pub fn base(&self) -> &str {
+        &self.base
+    }
+
+    /// Everything of the run: `<root>/<run>/**`.
+    pub fn all(&self) -> String {
+        format!("{}/**", self.base)
+    }
+
+    /// The world's clock.
+    pub fn clock(&self) -> String {
+        format!("{}/clock", self.base)
+    }
+
+    /// Odometry for one vehicle.
+    pub fn odom(&self, id: &VehicleId) -> String {
+        format!("{}/odom/{id}", self.base)
+    }
+
+    /// One vehicle's commands.
+    pub fn cmd(&self, id: &VehicleId) -> String {
+        format!("{}/cmd/{id}", self.base)
+    }
+
+    /// Every vehicle's commands (the world subscribes to this).
+    pub fn cmd_all(&self) -> String {
+        format!("{}/cmd/*", self.base)
+    }
+
+    /// A vehicle's beacon in cell `(cx, cy)`.
+    pub fn beacon(&self, cx: i64, cy: i64, id: &VehicleId) -> String {
+        format!("{}/cell/{cx}/{cy}/{id}", self.base)
+    }
+
+    /// Every beacon in cell `(cx, cy)`.
+    pub fn cell(&self, cx: i64, cy: i64) -> String {
+        format!("{}/cell/{cx}/{cy}/*", self.base)
+    }
+
+    /// A vehicle's liveliness token.
+    pub fn alive(&self, id: &VehicleId) -> String {
+        format!("{}/alive/{id}", self.base)
+    }
+
+    /// Every liveliness token of the run.
+    pub fn alive_all(&self) -> String {
+        format!("{}/alive/*", self.base)
+    }
+
+    /// Classifies a key of this run; `None` for anything outside the table.
+    pub fn family(&self, key: &str) -> Option<Family> {
+        let rest = key.strip_prefix(&self.base)?.strip_prefix('/')?;
+        let parts: Vec<&str> = rest.split('/').collect();
+        let id_ok = |s: &str| !s.is_empty();
+        match parts.as_slice() {
+            ["clock"] => Some(Family::Clock),
+            ["odom", id] if id_ok(id) => Some(Family::Odometry((*id).to_owned())),
+            ["cmd", id] if id_ok(id) => Some(Family::Command((*id).to_owned())),
+            ["alive", id] if id_ok(id) => Some(Family::Alive((*id).to_owned())),
+            ["cell", cx, cy, id] if id_ok(id) => Some(Family::Cell(cx.parse().ok()?, cy.parse().ok()?, (*id).to_owned())),
+            _ => None,
+        }
+    }
+
+    /// The id in an `alive/<id>` or `cmd/<id>` key.
+    pub fn last_chunk(key: &str) -> &str {
+        key.rsplit('/').next().unwrap_or("")
+    }
+}
+
+/// Whether `run` may be used as a run prefix (one key chunk).
+pub fn valid_run_prefix(run: &str) -> bool {
+    !run.is_empty() && run.len() <= 128 && run.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.')
+}
+
+/// The cell `(cx, cy)` containing the point `(x, y)` for cells of `cell_m`.
+pub fn cell_of(x: f64, y: f64, cell_m: f64) -> (i64, i64) {
+    ((x / cell_m).floor() as i64, (y / cell_m).floor() as i64)
+}
+
+/// Every cell that intersects the disc of `radius_m` about `(x, y)`, plus a
+/// margin of one cell (DESIGN.md: subscribe before a cell matters), sorted.
+pub fn cells_within(x: f64, y: f64, radius_m: f64, cell_m: f64) -> Vec<(i64, i64)> {
+    let (cx, cy) = cell_of(x, y, cell_m);
+    let r = (radius_m / cell_m).ceil() as i64 + 1;
+    let mut out = Vec::new();
+    for i in cx - r..=cx + r {
+        for j in cy - r..=cy + r {
+            // distance from the point to the cell's square
+            let (x0, y0) = (i as f64 * cell_m, j as f64 * cell_m);
+            let dx = (x0 - x).max(0.0).max(x - (x0 + cell_m));
+            let dy = (y0 - y).max(0.0).max(y - (y0 + cell_m));
+            if (dx * dx + dy * dy).sqrt() <= radius_m + cell_m {
+                out.push((i, j));
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_classify_back() {
+        let k = Keys::new("t1");
+        let id = VehicleId::new("v0001");
+        assert_eq!(k.family(&k.clock()), Some(Family::Clock));
+        assert_eq!(k.family(&k.odom(&id)), Some(Family::Odometry("v0001".into())));
+        assert_eq!(k.family(&k.cmd(&id)), Some(Family::Command("v0001".into())));
+        assert_eq!(k.family(&k.beacon(-1, 2, &id)), Some(Family::Cell(-1, 2, "v0001".into())));
+        assert_eq!(k.family(&k.alive(&id)), Some(Family::Alive("v0001".into())));
+        assert_eq!(k.family("etiquette/v1/t1/order/v0001"), None);
+        assert_eq!(k.family("etiquette/v1/t2/clock"), None);
+        assert!(valid_run_prefix("cross-smoke-7_a1") && !valid_run_prefix("a/b") && !valid_run_prefix("*"));
+    }
+
+    #[test]
+    fn cells_cover_the_disc() {
+        let cells = cells_within(5.0, 5.0, 12.0, 10.0);
+        assert!(cells.contains(&(0, 0)) && cells.contains(&(1, 1)) && cells.contains(&(-1, -1)));
+        assert!(cells.contains(&(2, 0)), "margin of one cell");
+        assert!(!cells.contains(&(5, 5)));
+        assert_eq!(cell_of(-0.1, 0.0, 10.0), (-1, 0));
+    }
+}

@@ -1,0 +1,270 @@
+//! The wire: every message of a run, and the only place the codec is called.
+//!
+//! A payload is one schema-version byte, one message-kind byte, then the
+//! message in `bincode` 2 (standard configuration, through serde). Swapping
+//! the codec means changing [`encode`] and [`decode`] and nothing else.
+//! Decoding never panics: garbage, truncated or trailing bytes, an unknown
+//! version or kind, and non-finite numbers are typed errors.
+//!
+//! There is deliberately no message that carries an order, a slot, a plan or
+//! an intention: agents share only their state.
+
+use std::fmt;
+
+use serde::{Deserialize, Serialize};
+
+use crate::VehicleId;
+
+/// Schema version carried in every payload's first byte.
+pub const SCHEMA_VERSION: u8 = 1;
+
+/// The world's clock: tick `k` at simulated time `t`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Tick {
+    /// Tick index.
+    pub k: u64,
+    /// Simulated time (s).
+    pub t: f64,
+}
+
+/// A vehicle's true state, from the world to that vehicle's agent only.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Odometry {
+    /// Tick index of the state.
+    pub k: u64,
+    /// Route distance of the front (m).
+    pub s: f64,
+    /// Speed (m/s).
+    pub v: f64,
+    /// Acceleration applied over the last tick (m/s²).
+    pub a: f64,
+    /// The vehicle has left the network: the agent may exit.
+    pub done: bool,
+}
+
+/// An agent's acceleration command for one tick.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Command {
+    /// The tick the command is for.
+    pub k: u64,
+    /// Commanded acceleration (m/s²).
+    pub accel: f64,
+}
+
+/// What a vehicle shows the others: its state, as lights and motion would.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Beacon {
+    /// Who.
+    pub id: VehicleId,
+    /// Tick index of the state.
+    pub k: u64,
+    /// Route index in the scenario's network.
+    pub route: u32,
+    /// Route distance of the front (m).
+    pub s: f64,
+    /// Speed (m/s).
+    pub v: f64,
+    /// Acceleration (m/s²).
+    pub a: f64,
+    /// Position of the front (m).
+    pub x: f64,
+    /// Position of the front (m).
+    pub y: f64,
+    /// Heading (rad).
+    pub heading: f64,
+    /// Vehicle length (m).
+    pub length: f64,
+    /// Simulated time (s) at which the vehicle entered the network, so that
+    /// a waiting-time rule can be computed by everyone from beacons alone.
+    pub entered_at: f64,
+}
+
+/// Any message of a run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Message {
+    /// See [`Tick`].
+    Tick(Tick),
+    /// See [`Odometry`].
+    Odometry(Odometry),
+    /// See [`Command`].
+    Command(Command),
+    /// See [`Beacon`].
+    Beacon(Beacon),
+}
+
+impl Message {
+    fn kind(&self) -> u8 {
+        match self {
+            Self::Tick(_) => 1,
+            Self::Odometry(_) => 2,
+            Self::Command(_) => 3,
+            Self::Beacon(_) => 4,
+        }
+    }
+
+    fn all_finite(&self) -> bool {
+        match self {
+            Self::Tick(m) => m.t.is_finite(),
+            Self::Odometry(m) => [m.s, m.v, m.a].iter().all(|x| x.is_finite()),
+            Self::Command(m) => m.accel.is_finite(),
+            Self::Beacon(m) => [m.s, m.v, m.a, m.x, m.y, m.heading, m.length, m.entered_at].iter().all(|x| x.is_finite()),
+        }
+    }
+}
+
+/// Why a payload was rejected.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum WireError {
+    /// Fewer than the two header bytes.
+    Truncated,
+    /// A schema version this build does not speak.
+    Version(u8),
+    /// An unknown message kind.
+    Kind(u8),
+    /// The body does not decode as the kind's message.
+    Body(String),
+    /// Bytes left over after the message.
+    Trailing(usize),
+    /// A NaN or infinite number.
+    NonFinite,
+}
+
+impl fmt::Display for WireError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Truncated => write!(f, "payload shorter than its 2-byte header"),
+            Self::Version(v) => write!(f, "schema version {v}, expected {SCHEMA_VERSION}"),
+            Self::Kind(k) => write!(f, "unknown message kind {k}"),
+            Self::Body(e) => write!(f, "malformed body: {e}"),
+            Self::Trailing(n) => write!(f, "{n} trailing bytes after the message"),
+            Self::NonFinite => write!(f, "non-finite number"),
+        }
+    }
+}
+
+impl std::error::Error for WireError {}
+
+impl WireError {
+    /// A short stable name of the cause, for counting rejects.
+    pub fn cause(&self) -> &'static str {
+        match self {
+            Self::Truncated => "truncated",
+            Self::Version(_) => "schema_version",
+            Self::Kind(_) => "unknown_kind",
+            Self::Body(_) => "malformed",
+            Self::Trailing(_) => "trailing_bytes",
+            Self::NonFinite => "non_finite",
+        }
+    }
+}
+
+fn config() -> bincode::config::Configuration {
+    bincode::config::standard()
+}
+
+/// Encodes a message with its header.
+pub fn encode(m: &Message) -> Vec<u8> {
+    let mut out = vec![SCHEMA_VERSION, m.kind()];
+    let body = match m {
+        Message::Tick(x) => bincode::serde::encode_to_vec(x, config()),
+        Message::Odometry(x) => bincode::serde::encode_to_vec(x, config()),
+        Message::Command(x) => bincode::serde::encode_to_vec(x, config()),
+        Message::Beacon(x) => bincode::serde::encode_to_vec(x, config()),
+    };
+    // Encoding plain structs into a Vec cannot fail; an empty body would be
+    // rejected by every decoder anyway.
+    out.extend(body.unwrap_or_default());
+    out
+}
+
+fn body<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, WireError> {
+    let (m, used): (T, usize) =
+        bincode::serde::decode_from_slice(bytes, config()).map_err(|e| WireError::Body(e.to_string()))?;
+    if used != bytes.len() {
+        return Err(WireError::Trailing(bytes.len() - used));
+    }
+    Ok(m)
+}
+
+/// Decodes a payload; never panics.
+pub fn decode(bytes: &[u8]) -> Result<Message, WireError> {
+    let [version, kind, rest @ ..] = bytes else { return Err(WireError::Truncated) };
+    if *version != SCHEMA_VERSION {
+        return Err(WireError::Version(*version));
+    }
+    let m = match kind {
+        1 => Message::Tick(body(rest)?),
+        2 => Message::Odometry(body(rest)?),
+        3 => Message::Command(body(rest)?),
+        4 => Message::Beacon(body(rest)?),
+        k => return Err(WireError::Kind(*k)),
+    };
+    if !m.all_finite() {
+        return Err(WireError::NonFinite);
+    }
+    Ok(m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn samples() -> Vec<Message> {
+        vec![
+            Message::Tick(Tick { k: 7, t: 0.7 }),
+            Message::Odometry(Odometry { k: 3, s: 1.5, v: 2.0, a: -0.5, done: false }),
+            Message::Command(Command { k: 3, accel: 1.25 }),
+            Message::Beacon(Beacon {
+                id: "v0001".into(),
+                k: 9,
+                route: 1,
+                s: 12.0,
+                v: 3.0,
+                a: 0.0,
+                x: 1.0,
+                y: -2.0,
+                heading: 3.14,
+                length: 4.5,
+                entered_at: 2.0,
+            }),
+        ]
+    }
+
+    #[test]
+    fn every_message_round_trips() {
+        for m in samples() {
+            assert_eq!(decode(&encode(&m)), Ok(m));
+        }
+    }
+
+    #[test]
+    fn broken_payloads_are_typed_errors() {
+        let good = encode(&samples()[3]);
+        assert_eq!(decode(&[]), Err(WireError::Truncated));
+        assert_eq!(decode(&[9, 1, 0]), Err(WireError::Version(9)));
+        assert_eq!(decode(&[SCHEMA_VERSION, 42]), Err(WireError::Kind(42)));
+        assert!(matches!(decode(&good[..good.len() - 3]), Err(WireError::Body(_))));
+        let mut long = good.clone();
+        long.push(0);
+        assert_eq!(decode(&long), Err(WireError::Trailing(1)));
+        let nan = encode(&Message::Command(Command { k: 1, accel: f64::NAN }));
+        assert_eq!(decode(&nan), Err(WireError::NonFinite));
+    }
+
+    proptest! {
+        /// Arbitrary bytes decode to a message or an error, never a panic.
+        #[test]
+        fn garbage_never_panics(bytes in prop::collection::vec(any::<u8>(), 0..256)) {
+            let _ = decode(&bytes);
+        }
+
+        /// Any valid header followed by garbage is also handled.
+        #[test]
+        fn garbage_bodies_never_panic(kind in 0u8..6, bytes in prop::collection::vec(any::<u8>(), 0..128)) {
+            let mut p = vec![SCHEMA_VERSION, kind];
+            p.extend(bytes);
+            let _ = decode(&p);
+        }
+    }
+}
