@@ -1,1 +1,405 @@
-//! placeholder
+//! The agent process: one vehicle's driver.
+//!
+//! [`run`] declares, in this order: one beacon subscriber per visible cell
+//! (the disc around the vehicle and the neighbourhood of every conflict
+//! point on its route, plus a margin of one cell), its odometry subscriber,
+//! and then its liveliness token — so that by the time the world sees the
+//! token and inserts the vehicle, the agent already hears its neighbours.
+//!
+//! On each odometry message for tick `k` it:
+//! 1. takes the snapshot of beacons stamped `k − 1` (its own included: it
+//!    decides from the state it *published*, the same one the others see);
+//! 2. decides the order at the next conflict point on its route
+//!    ([`etiquette_common::consensus::decide`]) — never sending it anywhere —
+//!    and writes the decision to `agents/<id>.jsonl` when it changes;
+//! 3. tracks its plan with its fresh odometry, bounded by a car-following
+//!    guard on the vehicle ahead and by a stop-before-the-zone fallback when
+//!    no feasible order exists;
+//! 4. publishes its beacon for `k` on its cell's key, *then* its command.
+//!
+//! Why the snapshot of `k − 1` is complete in lockstep: every agent
+//! publishes its beacon before its command; the world starts tick `k` (sends
+//! odometry `k`) only after it has every command of `k − 1`; with one
+//! router, Zenoh's per-link FIFO and a single priority for all messages, a
+//! beacon of `k − 1` therefore reaches every subscriber before the odometry
+//! of `k` does. This holds only for subscriptions that existed when the
+//! beacon was sent, which is why cells are subscribed with a margin and
+//! before the token.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::fs::File;
+use std::future::Future;
+use std::io::{BufWriter, Write};
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+
+use etiquette_common::consensus::{decide, Decision, Observed};
+use etiquette_common::keys::{cell_of, cells_within, Keys};
+use etiquette_common::run::{Manifest, RunRoad};
+use etiquette_common::wire::{self, Beacon, Command, Message};
+use etiquette_common::{Params, VehicleId};
+use serde_json::json;
+use tokio::sync::mpsc;
+use zenoh::pubsub::Subscriber;
+use zenoh::qos::CongestionControl;
+use zenoh::Session;
+
+/// The agent's configuration.
+#[derive(Debug, Clone)]
+pub struct AgentConfig {
+    /// The run's inputs.
+    pub manifest: Manifest,
+    /// Which vehicle this agent drives.
+    pub id: VehicleId,
+    /// The run directory (the audit goes to `agents/<id>.jsonl`).
+    pub run_dir: PathBuf,
+}
+
+/// Why an agent stopped early.
+#[derive(Debug)]
+pub enum AgentError {
+    /// The vehicle is not in the manifest's demand.
+    UnknownVehicle(String),
+    /// The road could not be built.
+    Road(String),
+    /// A zenoh operation failed.
+    Bus(String),
+    /// The audit file could not be written.
+    Io(std::io::Error),
+}
+
+impl std::fmt::Display for AgentError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::UnknownVehicle(id) => write!(f, "vehicle {id} is not in the run's demand"),
+            Self::Road(e) => write!(f, "road: {e}"),
+            Self::Bus(e) => write!(f, "zenoh: {e}"),
+            Self::Io(e) => write!(f, "writing the audit file: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for AgentError {}
+
+impl From<std::io::Error> for AgentError {
+    fn from(e: std::io::Error) -> Self {
+        Self::Io(e)
+    }
+}
+
+fn bus<E: std::fmt::Display>(e: E) -> AgentError {
+    AgentError::Bus(e.to_string())
+}
+
+/// Beacons heard, latest per vehicle, and rejected payloads by cause.
+#[derive(Debug, Default)]
+struct Heard {
+    latest: BTreeMap<VehicleId, Beacon>,
+    rejected: BTreeMap<String, u64>,
+}
+
+/// Tracking gains: position (1/s²) and speed (1/s) errors to acceleration.
+const KP: f64 = 1.0;
+const KV: f64 = 2.0;
+
+/// Runs one agent until its vehicle is done or `shutdown` resolves.
+pub async fn run(
+    cfg: AgentConfig,
+    session: Session,
+    shutdown: impl Future<Output = ()>,
+) -> Result<(), AgentError> {
+    let m = &cfg.manifest;
+    let keys = Keys::new(&m.prefix);
+    let me = cfg.id.clone();
+    let arrival = m
+        .demand
+        .iter()
+        .find(|a| a.id == me)
+        .ok_or_else(|| AgentError::UnknownVehicle(me.to_string()))?;
+    let road = RunRoad::new(&m.scenario).map_err(AgentError::Road)?;
+    let route = arrival.route_index;
+    let path = road
+        .routes
+        .get(route)
+        .ok_or_else(|| AgentError::Road(format!("no route {route}")))?
+        .path
+        .clone();
+    let p: Params = m.scenario.params;
+    let sensing = m.scenario.sensing;
+    let my_points = road.points_on(route);
+    tracing::info!(id = %me, route, seed = m.seed, "agent starting");
+
+    // 1. Beacon subscriptions: the zone-centred cells are fixed for the run.
+    let heard = Arc::new(Mutex::new(Heard::default()));
+    let mut fixed_cells: BTreeSet<(i64, i64)> = BTreeSet::new();
+    for &(pi, _) in &my_points {
+        let pt = &road.points[pi];
+        let pos = road.routes[pt.routes[0]].path.pose_at(pt.at[0]).position;
+        fixed_cells.extend(cells_within(
+            pos.x,
+            pos.y,
+            sensing.horizon_m,
+            sensing.cell_m,
+        ));
+    }
+    let mut subs: BTreeMap<(i64, i64), Subscriber<()>> = BTreeMap::new();
+    let start = path.pose_at(0.0).position;
+    let mut wanted = fixed_cells.clone();
+    wanted.extend(cells_within(
+        start.x,
+        start.y,
+        sensing.radius_m,
+        sensing.cell_m,
+    ));
+    resubscribe(&session, &keys, &heard, &mut subs, &wanted).await?;
+
+    // 2. Odometry.
+    let (otx, mut orx) = mpsc::unbounded_channel();
+    let _odom_sub = session
+        .declare_subscriber(keys.odom(&me))
+        .callback(move |sample| {
+            if let Ok(Message::Odometry(o)) = wire::decode(&sample.payload().to_bytes()) {
+                let _ = otx.send(o);
+            }
+        })
+        .await
+        .map_err(bus)?;
+    // 3. Liveliness last: the world inserts the vehicle once it sees this.
+    let _token = session
+        .liveliness()
+        .declare_token(keys.alive(&me))
+        .await
+        .map_err(bus)?;
+
+    std::fs::create_dir_all(cfg.run_dir.join("agents"))?;
+    let mut audit = BufWriter::new(File::create(
+        cfg.run_dir.join("agents").join(format!("{me}.jsonl")),
+    )?);
+    let mut last_logged: Option<(Vec<VehicleId>, bool)> = None;
+    let mut committed_logged = false;
+    let mut own_last: Option<Beacon> = None;
+    let mut plan: Option<(
+        u64,
+        f64,
+        etiquette_common::planner::Plan,
+        f64,
+        Vec<VehicleId>,
+    )> = None; // (k0, s0, plan, t0, order)
+    let dt = p.tick_s;
+    let mut shutdown = std::pin::pin!(shutdown);
+    loop {
+        let odom = tokio::select! {
+            o = orx.recv() => match o { Some(o) => o, None => break },
+            _ = &mut shutdown => break,
+        };
+        if odom.done {
+            break;
+        }
+        let k = odom.k;
+        let t = k as f64 * dt;
+        // 1. the snapshot of k − 1, own published state included
+        let snapshot: Vec<Observed> = {
+            let h = heard
+                .lock()
+                .map_err(|_| AgentError::Bus("beacon table poisoned".into()))?;
+            h.latest
+                .values()
+                .filter(|b| b.id != me && b.k + 1 == k)
+                .chain(own_last.iter().filter(|b| b.k + 1 == k))
+                .map(|b| Observed {
+                    id: b.id.clone(),
+                    route: b.route as usize,
+                    s: b.s,
+                    v: b.v,
+                })
+                .collect()
+        };
+        let have_self = own_last.as_ref().is_some_and(|b| b.k + 1 == k);
+        // 2. decide at the next conflict point not yet left
+        let next_point = my_points
+            .iter()
+            .find(|(_, d)| odom.s - p.length_m < d + p.zone_half_m);
+        let decision: Option<Decision> = match (next_point, have_self) {
+            (Some(&(pi, _)), true) => decide(
+                &me,
+                &snapshot,
+                &road.points[pi],
+                sensing.horizon_m,
+                &p,
+                m.policy,
+            ),
+            _ => None,
+        };
+        if let (Some(d), Some(own)) = (&decision, &own_last) {
+            let t0 = (k - 1) as f64 * dt;
+            // Keep the current plan while nobody is ahead of us in the order
+            // and the new one would only enter later: re-planning from rest
+            // every tick would restart the energy-optimal start (zero initial
+            // acceleration) forever and never move. Others predict our exit
+            // from the new, later plan, so keeping the earlier one is safe
+            // for them; with nobody ahead, it is safe for us.
+            let keep = matches!(&plan, Some((_, _, old, old_t0, old_order))
+                if *old_order == d.order && d.order.first() == Some(&me)
+                    && d.plan.t_in + t0 >= old.t_in + old_t0 - 1e-9);
+            if !keep {
+                plan = Some((k - 1, own.s, d.plan, t0, d.order.clone()));
+            }
+            let key = (d.order.clone(), d.me_committed);
+            if last_logged.as_ref() != Some(&key) || (d.me_committed && !committed_logged) {
+                writeln!(
+                    audit,
+                    "{}",
+                    json!({
+                        "k": k, "t": t, "snapshot_k": k - 1,
+                        "coupled": d.coupled, "order": d.order, "committed_prefix": d.committed,
+                        "cost": d.cost, "runner_up_cost": d.runner_up_cost,
+                        "me_committed": d.me_committed, "commit": d.me_committed && !committed_logged,
+                        "t_in": d.plan.t_in + (k - 1) as f64 * dt, "t_out": d.plan.t_out + (k - 1) as f64 * dt,
+                    })
+                )?;
+                committed_logged |= d.me_committed;
+                last_logged = Some(key);
+            }
+        }
+        // 3. command: track the plan, within the guards
+        let mut u = match (&plan, next_point) {
+            (Some((_, s0, pl, t0, _)), Some(_)) => {
+                let want = pl.trajectory().at(t - t0);
+                want.a + KP * (s0 + want.s - odom.s) + KV * (want.v - odom.v)
+            }
+            // past every conflict point: cruise
+            (_, None) => 0.0,
+            // no plan yet (first tick): hold speed
+            (None, Some(_)) => 0.0,
+        };
+        if decision.is_none() && have_self {
+            if let Some(&(_, d)) = next_point {
+                // no feasible order: stop before the zone if we still can
+                let x = d - p.zone_half_m - odom.s;
+                if x > 0.0 && odom.v * odom.v / (2.0 * p.b_max_mps2) < x {
+                    u = u.min(-(odom.v * odom.v) / (2.0 * x.max(0.1)));
+                }
+            }
+        }
+        u = u.min(follow_guard(&me, route, odom.s, odom.v, &snapshot, &p));
+        let u = u.clamp(-p.b_max_mps2, p.a_max_mps2);
+        // 4. beacon, then command
+        let pose = path.pose_at(odom.s);
+        let beacon = Beacon {
+            id: me.clone(),
+            k,
+            route: route as u32,
+            s: odom.s,
+            v: odom.v,
+            a: odom.a,
+            x: pose.position.x,
+            y: pose.position.y,
+            heading: pose.heading,
+            length: p.length_m,
+            entered_at: arrival.time_s,
+        };
+        let (cx, cy) = cell_of(pose.position.x, pose.position.y, sensing.cell_m);
+        session
+            .put(
+                keys.beacon(cx, cy, &me),
+                wire::encode(&Message::Beacon(beacon.clone())),
+            )
+            .congestion_control(CongestionControl::Block)
+            .await
+            .map_err(bus)?;
+        session
+            .put(
+                keys.cmd(&me),
+                wire::encode(&Message::Command(Command { k, accel: u })),
+            )
+            .congestion_control(CongestionControl::Block)
+            .await
+            .map_err(bus)?;
+        own_last = Some(beacon);
+        // keep the disc around the vehicle subscribed as it moves
+        let mut wanted = fixed_cells.clone();
+        wanted.extend(cells_within(
+            pose.position.x,
+            pose.position.y,
+            sensing.radius_m,
+            sensing.cell_m,
+        ));
+        if wanted.len() != subs.len() || !wanted.iter().all(|c| subs.contains_key(c)) {
+            resubscribe(&session, &keys, &heard, &mut subs, &wanted).await?;
+        }
+    }
+    audit.flush()?;
+    let rejected = heard.lock().map(|h| h.rejected.clone()).unwrap_or_default();
+    if !rejected.is_empty() {
+        tracing::warn!(id = %me, ?rejected, "rejected beacons");
+    }
+    Ok(())
+}
+
+/// The largest acceleration (m/s²) that keeps a safe gap to the nearest
+/// vehicle ahead on the same route: one that could brake to the leader's
+/// speed within the gap beyond `gap_min` at `b_comf`. The leader's position
+/// is one tick old, hence behind its true one: conservative.
+fn follow_guard(
+    me: &VehicleId,
+    route: usize,
+    s: f64,
+    v: f64,
+    snapshot: &[Observed],
+    p: &Params,
+) -> f64 {
+    let ahead = snapshot
+        .iter()
+        .filter(|o| &o.id != me && o.route == route && o.s > s)
+        .min_by(|a, b| a.s.total_cmp(&b.s));
+    let Some(l) = ahead else { return f64::INFINITY };
+    let room = l.s - p.length_m - s - p.gap_min_m;
+    let v_safe = (l.v * l.v + 2.0 * p.b_comf_mps2 * room.max(0.0)).sqrt();
+    if v <= v_safe {
+        // no constraint beyond not accelerating into the gap within a tick
+        return ((v_safe - v) / p.tick_s).max(0.0);
+    }
+    -(v * v - v_safe * v_safe) / (2.0 * room.max(0.05)) - p.b_comf_mps2
+}
+
+async fn resubscribe(
+    session: &Session,
+    keys: &Keys,
+    heard: &Arc<Mutex<Heard>>,
+    subs: &mut BTreeMap<(i64, i64), Subscriber<()>>,
+    wanted: &BTreeSet<(i64, i64)>,
+) -> Result<(), AgentError> {
+    subs.retain(|c, _| wanted.contains(c));
+    for &(cx, cy) in wanted {
+        if subs.contains_key(&(cx, cy)) {
+            continue;
+        }
+        let h = Arc::clone(heard);
+        let base = keys.clone();
+        let sub = session
+            .declare_subscriber(keys.cell(cx, cy))
+            .callback(move |sample| {
+                let key = sample.key_expr().as_str().to_owned();
+                let Ok(mut table) = h.lock() else { return };
+                match wire::decode(&sample.payload().to_bytes()) {
+                    Ok(Message::Beacon(b)) => {
+                        // A beacon must be published on its own vehicle's key.
+                        if Keys::last_chunk(&key) != b.id.as_str() || base.family(&key).is_none() {
+                            *table.rejected.entry("forged_id".into()).or_default() += 1;
+                            return;
+                        }
+                        let newer = table.latest.get(&b.id).is_none_or(|old| b.k >= old.k);
+                        if newer {
+                            table.latest.insert(b.id.clone(), b);
+                        }
+                    }
+                    Ok(_) => *table.rejected.entry("wrong_kind".into()).or_default() += 1,
+                    Err(e) => *table.rejected.entry(e.cause().into()).or_default() += 1,
+                }
+            })
+            .await
+            .map_err(bus)?;
+        subs.insert((cx, cy), sub);
+    }
+    Ok(())
+}

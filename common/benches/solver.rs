@@ -11,7 +11,8 @@
 //!
 //! Instances are fixed: a hand-written LCG with a constant seed, no new
 //! crates. Before timing, every instance is checked to be solvable, and DP
-//! and brute force are checked to agree wherever brute force is benchmarked.
+//! and brute force are checked to agree on every distinct-lane instance up
+//! to N = 9 and every two-lane instance.
 //! Results are written up in BENCHMARKS.md at the workspace root.
 
 use std::hint::black_box;
@@ -133,8 +134,8 @@ fn solve_benches(c: &mut Criterion) {
     {
         let mut g = c.benchmark_group("solve/dp/distinct");
         g.warm_up_time(Duration::from_millis(500))
-            .measurement_time(Duration::from_secs(2))
-            .sample_size(30);
+            .measurement_time(Duration::from_secs(3))
+            .sample_size(40);
         for n in 2..=DP_MAX {
             let pb = problem(distinct(n));
             check(&format!("distinct/{n}"), &pb, n <= BRUTE_DISTINCT_MAX);
@@ -149,11 +150,11 @@ fn solve_benches(c: &mut Criterion) {
         let mut g = c.benchmark_group("solve/brute/distinct");
         g.sampling_mode(SamplingMode::Flat);
         for n in 2..=BRUTE_DISTINCT_MAX {
-            // N = 8 and 9 run for ~0.1 s and ~1-2 s per call: ten samples
-            // of one iteration each is all the time there is.
+            // N = 8 and 9 take ~40 ms and ~0.4 s per call here: ten flat
+            // samples of a few iterations each.
             if n >= 8 {
                 g.warm_up_time(Duration::from_millis(1))
-                    .measurement_time(Duration::from_secs(1))
+                    .measurement_time(Duration::from_secs(if n == 9 { 5 } else { 2 }))
                     .sample_size(10);
             } else {
                 g.warm_up_time(Duration::from_millis(300))
@@ -171,7 +172,7 @@ fn solve_benches(c: &mut Criterion) {
     {
         let mut g = c.benchmark_group("solve/dp/two-lanes");
         g.warm_up_time(Duration::from_millis(300))
-            .measurement_time(Duration::from_millis(1500))
+            .measurement_time(Duration::from_secs(2))
             .sample_size(30);
         for n in 2..=DP_MAX {
             let pb = problem(two_lanes(n));
@@ -187,7 +188,7 @@ fn solve_benches(c: &mut Criterion) {
     {
         let mut g = c.benchmark_group("solve/brute/two-lanes");
         g.warm_up_time(Duration::from_millis(300))
-            .measurement_time(Duration::from_millis(1500))
+            .measurement_time(Duration::from_secs(2))
             .sample_size(30);
         for n in 2..=BRUTE_TWO_LANES_MAX {
             let pb = problem(two_lanes(n));

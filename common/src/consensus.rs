@@ -67,7 +67,10 @@ pub struct ConflictPoint {
 impl ConflictPoint {
     /// The point's route distance on `route`, if the point is on it.
     pub fn at_on(&self, route: usize) -> Option<f64> {
-        self.routes.iter().position(|&r| r == route).map(|i| self.at[i])
+        self.routes
+            .iter()
+            .position(|&r| r == route)
+            .map(|i| self.at[i])
     }
 }
 
@@ -121,7 +124,11 @@ pub fn decide(
             })
         })
         .collect();
-    cands.sort_by(|a, b| a.distance_m.total_cmp(&b.distance_m).then_with(|| a.id.cmp(&b.id)));
+    cands.sort_by(|a, b| {
+        a.distance_m
+            .total_cmp(&b.distance_m)
+            .then_with(|| a.id.cmp(&b.id))
+    });
     cands.truncate(MAX_COUPLED);
     if !cands.iter().any(|c| &c.id == me) {
         return None;
@@ -149,10 +156,16 @@ pub fn decide(
             x / cs[i].speed_mps.max(0.1)
         }
     };
-    let prefix = lane_consistent_by(&pb, &(0..n).filter(|&i| committed[i]).collect::<Vec<_>>(), eta);
+    let prefix = lane_consistent_by(
+        &pb,
+        &(0..n).filter(|&i| committed[i]).collect::<Vec<_>>(),
+        eta,
+    );
     let (best, second) = match policy {
         Policy::LeastAction => {
-            let best = pb.solve_constrained(Method::Dp, &prefix, None).or_else(|| pb.solve(Method::Dp))?;
+            let best = pb
+                .solve_constrained(Method::Dp, &prefix, None)
+                .or_else(|| pb.solve(Method::Dp))?;
             let second = runner_up(&pb, &best, prefix.len());
             (best, second)
         }
@@ -198,8 +211,16 @@ fn lane_consistent_by(pb: &Problem, subset: &[usize], key: impl Fn(usize) -> f64
         let head = left
             .iter()
             .copied()
-            .filter(|&i| !left.iter().any(|&j| cs[j].lane == cs[i].lane && cs[j].distance_m < cs[i].distance_m))
-            .min_by(|&a, &b| key(a).total_cmp(&key(b)).then_with(|| cs[a].id.cmp(&cs[b].id)));
+            .filter(|&i| {
+                !left
+                    .iter()
+                    .any(|&j| cs[j].lane == cs[i].lane && cs[j].distance_m < cs[i].distance_m)
+            })
+            .min_by(|&a, &b| {
+                key(a)
+                    .total_cmp(&key(b))
+                    .then_with(|| cs[a].id.cmp(&cs[b].id))
+            });
         let Some(h) = head else { break };
         out.push(h);
         left.retain(|&i| i != h);
@@ -212,14 +233,27 @@ mod tests {
     use super::*;
 
     fn obs(id: &str, route: usize, s: f64, v: f64) -> Observed {
-        Observed { id: id.into(), route, s, v }
+        Observed {
+            id: id.into(),
+            route,
+            s,
+            v,
+        }
     }
 
-    const POINT: ConflictPoint = ConflictPoint { routes: [0, 1], at: [18.25, 21.75] };
+    const POINT: ConflictPoint = ConflictPoint {
+        routes: [0, 1],
+        at: [18.25, 21.75],
+    };
 
     #[test]
     fn every_agent_computes_the_same_order() {
-        let snap = vec![obs("a", 0, 2.0, 3.0), obs("b", 1, 4.0, 2.0), obs("c", 0, -6.0, 3.5), obs("d", 1, -5.0, 4.0)];
+        let snap = vec![
+            obs("a", 0, 2.0, 3.0),
+            obs("b", 1, 4.0, 2.0),
+            obs("c", 0, -6.0, 3.5),
+            obs("d", 1, -5.0, 4.0),
+        ];
         let p = Params::default();
         let orders: Vec<Vec<VehicleId>> = ["a", "b", "c", "d"]
             .iter()
@@ -242,6 +276,14 @@ mod tests {
         assert_eq!(f.order[0].as_str(), "a");
         // a vehicle beyond the horizon or past the zone is not a candidate
         assert!(decide(&"b".into(), &snap, &POINT, 5.0, &p, Policy::LeastAction).is_none());
-        assert!(decide(&"a".into(), &[obs("a", 0, 40.0, 3.0)], &POINT, 60.0, &p, Policy::LeastAction).is_none());
+        assert!(decide(
+            &"a".into(),
+            &[obs("a", 0, 40.0, 3.0)],
+            &POINT,
+            60.0,
+            &p,
+            Policy::LeastAction
+        )
+        .is_none());
     }
 }

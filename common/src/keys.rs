@@ -42,7 +42,9 @@ impl Keys {
     /// Keys under `<ROOT>/<run>`. `run` must be a valid key chunk
     /// (no `/`, `*`, `$`, `#`, `?`), checked by [`valid_run_prefix`].
     pub fn new(run: &str) -> Self {
-        Self { base: format!("{ROOT}/{run}") }
+        Self {
+            base: format!("{ROOT}/{run}"),
+        }
     }
 
     /// `<root>/<run>`.
@@ -105,7 +107,11 @@ impl Keys {
             ["odom", id] if id_ok(id) => Some(Family::Odometry((*id).to_owned())),
             ["cmd", id] if id_ok(id) => Some(Family::Command((*id).to_owned())),
             ["alive", id] if id_ok(id) => Some(Family::Alive((*id).to_owned())),
-            ["cell", cx, cy, id] if id_ok(id) => Some(Family::Cell(cx.parse().ok()?, cy.parse().ok()?, (*id).to_owned())),
+            ["cell", cx, cy, id] if id_ok(id) => Some(Family::Cell(
+                cx.parse().ok()?,
+                cy.parse().ok()?,
+                (*id).to_owned(),
+            )),
             _ => None,
         }
     }
@@ -118,7 +124,11 @@ impl Keys {
 
 /// Whether `run` may be used as a run prefix (one key chunk).
 pub fn valid_run_prefix(run: &str) -> bool {
-    !run.is_empty() && run.len() <= 128 && run.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.')
+    !run.is_empty()
+        && run.len() <= 128
+        && run
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.')
 }
 
 /// The cell `(cx, cy)` containing the point `(x, y)` for cells of `cell_m`.
@@ -155,13 +165,23 @@ mod tests {
         let k = Keys::new("t1");
         let id = VehicleId::new("v0001");
         assert_eq!(k.family(&k.clock()), Some(Family::Clock));
-        assert_eq!(k.family(&k.odom(&id)), Some(Family::Odometry("v0001".into())));
+        assert_eq!(
+            k.family(&k.odom(&id)),
+            Some(Family::Odometry("v0001".into()))
+        );
         assert_eq!(k.family(&k.cmd(&id)), Some(Family::Command("v0001".into())));
-        assert_eq!(k.family(&k.beacon(-1, 2, &id)), Some(Family::Cell(-1, 2, "v0001".into())));
+        assert_eq!(
+            k.family(&k.beacon(-1, 2, &id)),
+            Some(Family::Cell(-1, 2, "v0001".into()))
+        );
         assert_eq!(k.family(&k.alive(&id)), Some(Family::Alive("v0001".into())));
         assert_eq!(k.family("etiquette/v1/t1/order/v0001"), None);
         assert_eq!(k.family("etiquette/v1/t2/clock"), None);
-        assert!(valid_run_prefix("cross-smoke-7_a1") && !valid_run_prefix("a/b") && !valid_run_prefix("*"));
+        assert!(
+            valid_run_prefix("cross-smoke-7_a1")
+                && !valid_run_prefix("a/b")
+                && !valid_run_prefix("*")
+        );
     }
 
     #[test]

@@ -9,6 +9,7 @@
 //! - [`params`]: [`Params`], the model's parameters with their units.
 //! - [`road`]: the road network (a directed graph of polyline edges), routes,
 //!   and the conflicts (crossings and merges) between routes.
+//! - [`run`]: the run manifest and the road every process derives from it.
 //! - [`separation`]: vehicle footprints and the ε-separation check.
 //! - [`dynamics`]: the double integrator and its exact per-tick step.
 //! - [`trajectory`]: piecewise-cubic motion plans.
@@ -31,6 +32,7 @@ pub mod keys;
 pub mod params;
 pub mod planner;
 pub mod road;
+pub mod run;
 pub mod scenario;
 pub mod separation;
 pub mod snapshot;

@@ -446,10 +446,12 @@ impl Scenario {
     }
 
     fn build_network_from(&self, origin: &str) -> Result<(RoadNetwork, Vec<Route>), ScenarioError> {
-        self.network.build().map_err(|source| ScenarioError::Network {
-            origin: origin.to_owned(),
-            source,
-        })
+        self.network
+            .build()
+            .map_err(|source| ScenarioError::Network {
+                origin: origin.to_owned(),
+                source,
+            })
     }
 
     /// Simulated time (s) at which the run ends: `duration_s + drain_s`.
@@ -478,13 +480,18 @@ impl Scenario {
     /// [`Scenario::validate`], contributes no vehicles.
     pub fn draw_demand(&self, seed: u64) -> Vec<Arrival> {
         let route_names = self.network.route_names();
+        // Only a scenario that skipped validation can have an unbounded
+        // window; it gets no vehicles rather than an endless draw.
+        if !(self.duration_s.is_finite() && self.duration_s <= DURATION_MAX_S) {
+            return Vec::new();
+        }
         let mut draws: Vec<(f64, usize, f64)> = Vec::new();
         for (k, flow) in self.flows.iter().enumerate() {
             let Some(route_index) = route_names.iter().position(|n| *n == flow.route) else {
                 continue;
             };
             let rate_per_s = flow.rate_veh_h / 3600.0;
-            if !(rate_per_s > 0.0 && rate_per_s.is_finite()) {
+            if !(rate_per_s.is_finite() && rate_per_s > 0.0) {
                 continue;
             }
             let mut rng = StdRng::seed_from_u64(flow_seed(seed, k));
@@ -492,11 +499,12 @@ impl Scenario {
             loop {
                 let gap: f64 = rng.sample(Exp1);
                 t += gap / rate_per_s;
-                if !(t < self.duration_s) {
+                if t < self.duration_s {
+                    let speed = draw_speed(&mut rng, flow);
+                    draws.push((t, route_index, speed));
+                } else {
                     break;
                 }
-                let speed = draw_speed(&mut rng, flow);
-                draws.push((t, route_index, speed));
             }
         }
         // A stable sort: equal (time, route) pairs, which only a zero
@@ -536,7 +544,7 @@ pub fn flow_seed(seed: u64, flow_index: usize) -> u64 {
 fn draw_speed(rng: &mut StdRng, flow: &FlowSpec) -> f64 {
     let (min, max) = (flow.speed_min_mps, flow.speed_max_mps);
     let clamp = |v: f64| v.max(min).min(max);
-    if !(flow.speed_sd_mps > 0.0) {
+    if flow.speed_sd_mps.is_nan() || flow.speed_sd_mps <= 0.0 {
         return clamp(flow.speed_mean_mps);
     }
     let mut sample = flow.speed_mean_mps;
@@ -551,6 +559,8 @@ fn draw_speed(rng: &mut StdRng, flow: &FlowSpec) -> f64 {
 }
 
 #[cfg(test)]
+// A failed unwrap is a failed test; the workspace lint is for library code.
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
@@ -616,7 +626,10 @@ mod tests {
     fn round_trips_through_json() {
         let p = paper();
         let json = serde_json::to_string(&p).unwrap();
-        assert!(json.contains(r#""network":{"template":"cross","arm_m":20.0}"#), "{json}");
+        assert!(
+            json.contains(r#""network":{"template":"cross","arm_m":20.0}"#),
+            "{json}"
+        );
         let back: Scenario = serde_json::from_str(&json).unwrap();
         assert_eq!(back, p);
         assert_eq!(back.validate("json"), Ok(()));
@@ -666,9 +679,6 @@ mod tests {
         let text = PAPER.replacen(r#"template = "cross""#, r#"template = "roundabout""#, 1);
         let e = Scenario::parse_toml(&text, "x.toml").unwrap_err();
         assert!(e.to_string().contains("roundabout"), "{e}");
-        eprintln!("{e}");
-        let e = Scenario::parse_toml(&PAPER.replacen("arm_m = 20.0", "arm_m = 20.0\nlanes = 2", 1), "x.toml").unwrap_err();
-        eprintln!("{e}");
     }
 
     #[test]
@@ -677,7 +687,10 @@ mod tests {
         let (field, value, allowed) = field_error(&text);
         assert_eq!(field, "flows[1].route");
         assert_eq!(value, r#""eastbound""#);
-        assert!(allowed.contains(r#""southbound", "westbound""#), "{allowed}");
+        assert!(
+            allowed.contains(r#""southbound", "westbound""#),
+            "{allowed}"
+        );
 
         let text = PAPER.replacen(r#"route = "westbound""#, r#"route = "southbound""#, 1);
         let (field, _, allowed) = field_error(&text);
@@ -703,7 +716,10 @@ mod tests {
         // Speed bounds are checked against the overridden speed limit.
         let text = format!("{PAPER}\n[params]\nv_max_mps = 3.5\nv_cross_mps = 3.0\n");
         let (field, value, allowed) = field_error(&text);
-        assert_eq!((field.as_str(), value.as_str()), ("flows[0].speed_max_mps", "4"));
+        assert_eq!(
+            (field.as_str(), value.as_str()),
+            ("flows[0].speed_max_mps", "4")
+        );
         assert!(allowed.ends_with("[0, 3.5]"), "{allowed}");
     }
 
@@ -715,18 +731,34 @@ mod tests {
             ("duration_s = 300.0", "duration_s = nan", "duration_s"),
             ("arm_m = 20.0", "arm_m = 3.5", "network.arm_m"),
             ("arm_m = 20.0", "arm_m = inf", "network.arm_m"),
-            ("speed_sd_mps = 1.0", "speed_sd_mps = -1.0", "flows[0].speed_sd_mps"),
-            ("speed_mean_mps = 3.0", "speed_mean_mps = 5.0", "flows[0].speed_mean_mps"),
-            ("speed_min_mps = 0.0", "speed_min_mps = -1.0", "flows[0].speed_min_mps"),
+            (
+                "speed_sd_mps = 1.0",
+                "speed_sd_mps = -1.0",
+                "flows[0].speed_sd_mps",
+            ),
+            (
+                "speed_mean_mps = 3.0",
+                "speed_mean_mps = 5.0",
+                "flows[0].speed_mean_mps",
+            ),
+            (
+                "speed_min_mps = 0.0",
+                "speed_min_mps = -1.0",
+                "flows[0].speed_min_mps",
+            ),
         ];
         for (from, to, expected) in cases {
             let (field, _, _) = field_error(&PAPER.replacen(from, to, 1));
             assert_eq!(field, expected, "{to}");
         }
-        let (field, _, allowed) = field_error(&PAPER.replacen("drain_s = 120.0", "drain_s = 4000.0", 1));
+        let (field, _, allowed) =
+            field_error(&PAPER.replacen("drain_s = 120.0", "drain_s = 4000.0", 1));
         assert_eq!((field.as_str(), allowed.as_str()), ("drain_s", "[0, 3600]"));
         let (field, _, allowed) = field_error(&format!("{PAPER}\n[sensing]\ncell_m = 1.0\n"));
-        assert_eq!((field.as_str(), allowed.as_str()), ("sensing.cell_m", "[5, 1000]"));
+        assert_eq!(
+            (field.as_str(), allowed.as_str()),
+            ("sensing.cell_m", "[5, 1000]")
+        );
     }
 
     #[test]
@@ -741,7 +773,10 @@ mod tests {
             }
         ));
         let m = e.to_string();
-        assert!(m.starts_with("/nonexistent/etiquette/none.toml: cannot read: "), "{m}");
+        assert!(
+            m.starts_with("/nonexistent/etiquette/none.toml: cannot read: "),
+            "{m}"
+        );
         assert!(m.contains("No such file"), "{m}");
     }
 
@@ -795,7 +830,9 @@ mod tests {
         p.flows[1].speed_mean_mps = 2.5;
         let d = p.draw_demand(3);
         assert!(!d.is_empty());
-        assert!(d.iter().all(|v| v.route == "westbound" && v.speed_mps == 2.5));
+        assert!(d
+            .iter()
+            .all(|v| v.route == "westbound" && v.speed_mps == 2.5));
     }
 
     /// The mean of `N(mu, sd)` truncated to `[a, b]`, by Simpson's rule.
@@ -805,7 +842,13 @@ mod tests {
         let (mut mass, mut moment) = (0.0, 0.0);
         for i in 0..=n {
             let x = a + h * i as f64;
-            let w = if i == 0 || i == n { 1.0 } else if i % 2 == 1 { 4.0 } else { 2.0 };
+            let w = if i == 0 || i == n {
+                1.0
+            } else if i % 2 == 1 {
+                4.0
+            } else {
+                2.0
+            };
             let pdf = (-0.5 * ((x - mu) / sd).powi(2)).exp();
             mass += w * pdf;
             moment += w * pdf * x;
@@ -847,9 +890,7 @@ mod tests {
         }
         assert_eq!(p.validate("x"), Ok(()));
         let d = p.draw_demand(1);
-        assert!(d
-            .iter()
-            .all(|v| (3.0..=3.0 + 1e-9).contains(&v.speed_mps)));
+        assert!(d.iter().all(|v| (3.0..=3.0 + 1e-9).contains(&v.speed_mps)));
     }
 
     #[test]

@@ -107,7 +107,9 @@ impl Message {
             Self::Tick(m) => m.t.is_finite(),
             Self::Odometry(m) => [m.s, m.v, m.a].iter().all(|x| x.is_finite()),
             Self::Command(m) => m.accel.is_finite(),
-            Self::Beacon(m) => [m.s, m.v, m.a, m.x, m.y, m.heading, m.length, m.entered_at].iter().all(|x| x.is_finite()),
+            Self::Beacon(m) => [m.s, m.v, m.a, m.x, m.y, m.heading, m.length, m.entered_at]
+                .iter()
+                .all(|x| x.is_finite()),
         }
     }
 }
@@ -178,8 +180,8 @@ pub fn encode(m: &Message) -> Vec<u8> {
 }
 
 fn body<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, WireError> {
-    let (m, used): (T, usize) =
-        bincode::serde::decode_from_slice(bytes, config()).map_err(|e| WireError::Body(e.to_string()))?;
+    let (m, used): (T, usize) = bincode::serde::decode_from_slice(bytes, config())
+        .map_err(|e| WireError::Body(e.to_string()))?;
     if used != bytes.len() {
         return Err(WireError::Trailing(bytes.len() - used));
     }
@@ -188,7 +190,9 @@ fn body<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, WireError> {
 
 /// Decodes a payload; never panics.
 pub fn decode(bytes: &[u8]) -> Result<Message, WireError> {
-    let [version, kind, rest @ ..] = bytes else { return Err(WireError::Truncated) };
+    let [version, kind, rest @ ..] = bytes else {
+        return Err(WireError::Truncated);
+    };
     if *version != SCHEMA_VERSION {
         return Err(WireError::Version(*version));
     }
@@ -213,7 +217,13 @@ mod tests {
     fn samples() -> Vec<Message> {
         vec![
             Message::Tick(Tick { k: 7, t: 0.7 }),
-            Message::Odometry(Odometry { k: 3, s: 1.5, v: 2.0, a: -0.5, done: false }),
+            Message::Odometry(Odometry {
+                k: 3,
+                s: 1.5,
+                v: 2.0,
+                a: -0.5,
+                done: false,
+            }),
             Message::Command(Command { k: 3, accel: 1.25 }),
             Message::Beacon(Beacon {
                 id: "v0001".into(),
@@ -244,11 +254,17 @@ mod tests {
         assert_eq!(decode(&[]), Err(WireError::Truncated));
         assert_eq!(decode(&[9, 1, 0]), Err(WireError::Version(9)));
         assert_eq!(decode(&[SCHEMA_VERSION, 42]), Err(WireError::Kind(42)));
-        assert!(matches!(decode(&good[..good.len() - 3]), Err(WireError::Body(_))));
+        assert!(matches!(
+            decode(&good[..good.len() - 3]),
+            Err(WireError::Body(_))
+        ));
         let mut long = good.clone();
         long.push(0);
         assert_eq!(decode(&long), Err(WireError::Trailing(1)));
-        let nan = encode(&Message::Command(Command { k: 1, accel: f64::NAN }));
+        let nan = encode(&Message::Command(Command {
+            k: 1,
+            accel: f64::NAN,
+        }));
         assert_eq!(decode(&nan), Err(WireError::NonFinite));
     }
 

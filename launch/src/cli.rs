@@ -3,9 +3,16 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand, ValueEnum};
-use etiquette_common::solver::Method;
+use std::time::Duration;
 
+use clap::{Parser, Subcommand, ValueEnum};
+use etiquette_common::consensus::Policy;
+use etiquette_common::run::{ClockMode, Manifest};
+use etiquette_common::solver::Method;
+use etiquette_common::VehicleId;
+
+use crate::bus::{self, BusMode};
+use crate::run::{run, RunOptions};
 use crate::solve::{solve_file, SolveOptions};
 
 /// Exit code: a bad input (scenario, snapshot, flag) or a process failure.
@@ -37,6 +44,133 @@ enum Command {
         #[arg(long)]
         all_orders: bool,
     },
+    /// Run a scenario as processes: a world and one agent per vehicle over
+    /// zenoh. Exit 0 safe and agreed, 1 a separation violation or a
+    /// disagreement, 2 bad input or a process failure.
+    Run {
+        /// The scenario (TOML).
+        scenario: PathBuf,
+        /// Seed for the demand (default: the scenario's).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Clock mode.
+        #[arg(long, value_enum, default_value_t = ModeArg::Lockstep)]
+        mode: ModeArg,
+        /// The agents' ordering policy.
+        #[arg(long, value_enum, default_value_t = PolicyArg::LeastAction)]
+        policy: PolicyArg,
+        /// Endpoint for the embedded router (default: a free port on 127.0.0.1).
+        #[arg(long, value_name = "ENDPOINT")]
+        listen: Option<String>,
+        /// External zenoh routers to use instead of the embedded one.
+        #[arg(long, value_name = "ENDPOINT")]
+        connect: Vec<String>,
+        /// Run directory (default: runs/<scenario>-<seed>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// SIGKILL an agent at a simulated time, as ID@SECONDS (repeatable).
+        #[arg(long, value_name = "ID@SECONDS", value_parser = parse_crash)]
+        crash: Vec<(String, f64)>,
+        /// Wall-clock seconds to wait for an agent before declaring it unresponsive.
+        #[arg(long, default_value_t = 10.0, value_parser = parse_timeout)]
+        agent_timeout_s: f64,
+    },
+    /// (internal) The world process of a run.
+    #[command(hide = true)]
+    World {
+        #[arg(long)]
+        run_dir: PathBuf,
+        #[arg(long, required = true)]
+        connect: Vec<String>,
+        #[arg(long, default_value_t = 10.0, value_parser = parse_timeout)]
+        agent_timeout_s: f64,
+    },
+    /// (internal) One vehicle's agent process.
+    #[command(hide = true)]
+    Agent {
+        #[arg(long)]
+        run_dir: PathBuf,
+        #[arg(long, required = true)]
+        connect: Vec<String>,
+        #[arg(long)]
+        id: String,
+    },
+}
+
+fn parse_crash(s: &str) -> Result<(String, f64), String> {
+    let (id, t) = s
+        .split_once('@')
+        .ok_or_else(|| format!("{s:?}: expected ID@SECONDS"))?;
+    let t: f64 = t
+        .parse()
+        .map_err(|_| format!("{s:?}: SECONDS must be a number"))?;
+    if id.is_empty() || !t.is_finite() || t < 0.0 {
+        return Err(format!("{s:?}: expected a vehicle id and a time >= 0"));
+    }
+    Ok((id.to_owned(), t))
+}
+
+fn parse_timeout(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(t) if t.is_finite() && t > 0.0 && t <= 3600.0 => Ok(t),
+        _ => Err(format!("{s:?}: allowed a number of seconds in (0, 3600]")),
+    }
+}
+
+fn init_tracing() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(false)
+        .try_init();
+}
+
+fn runtime(threads: usize) -> Result<tokio::runtime::Runtime, String> {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(threads)
+        .enable_all()
+        .build()
+        .map_err(|e| format!("cannot start the async runtime: {e}"))
+}
+
+fn read_manifest(run_dir: &std::path::Path) -> Result<Manifest, String> {
+    let path = run_dir.join("manifest.json");
+    let bytes = std::fs::read(&path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let m: Manifest =
+        serde_json::from_slice(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
+    m.scenario
+        .validate(&path.display().to_string())
+        .map_err(|e| e.to_string())?;
+    Ok(m)
+}
+
+async fn ctrl_c() {
+    if tokio::signal::ctrl_c().await.is_err() {
+        std::future::pending::<()>().await;
+    }
+}
+
+fn fail(msg: impl std::fmt::Display) -> ExitCode {
+    eprintln!("error: {msg}");
+    ExitCode::from(EXIT_BAD_INPUT)
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum ModeArg {
+    /// Wait for every agent each tick: reproducible bit for bit.
+    Lockstep,
+    /// Tick at wall-clock rate with the latest commands.
+    Realtime,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum PolicyArg {
+    /// The least-action order (the model).
+    LeastAction,
+    /// First come, first served by free arrival time (the baseline).
+    Fcfs,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -80,10 +214,134 @@ pub fn main_entry() -> ExitCode {
                     print!("{}", out.stdout);
                     ExitCode::from(if out.solved { 0 } else { 1 })
                 }
-                Err(msg) => {
-                    eprintln!("error: {msg}");
-                    ExitCode::from(EXIT_BAD_INPUT)
+                Err(msg) => fail(msg),
+            }
+        }
+        Command::Run {
+            scenario,
+            seed,
+            mode,
+            policy,
+            listen,
+            connect,
+            out,
+            crash,
+            agent_timeout_s,
+        } => {
+            init_tracing();
+            let opts = RunOptions {
+                scenario,
+                seed,
+                mode: match mode {
+                    ModeArg::Lockstep => ClockMode::Lockstep,
+                    ModeArg::Realtime => ClockMode::Realtime,
+                },
+                policy: match policy {
+                    PolicyArg::LeastAction => Policy::LeastAction,
+                    PolicyArg::Fcfs => Policy::Fcfs,
+                },
+                listen,
+                connect,
+                out,
+                crash,
+                agent_timeout: Duration::from_secs_f64(agent_timeout_s),
+            };
+            let rt = match runtime(2) {
+                Ok(rt) => rt,
+                Err(e) => return fail(e),
+            };
+            match rt.block_on(run(opts, ctrl_c())) {
+                Ok(out) => {
+                    let s = &out.summary;
+                    let agreed = s.order_agreement.is_none_or(|a| a >= 1.0);
+                    let safe = s.violations == 0;
+                    let verdict = match (safe, agreed) {
+                        (true, true) => "SAFE and AGREED",
+                        (true, false) => "SAFE, but agents DISAGREED",
+                        (false, _) => "UNSAFE: separation violated",
+                    };
+                    println!(
+                        "{verdict}: {} vehicles, {} completed, {} violations, min separation {}, order agreement {}, throughput {:.0} veh/h, mean delay {:.2} s, mean batch {:.2} (seed {}, {:.1} s wall for {:.1} s simulated)",
+                        s.vehicles,
+                        s.completed,
+                        s.violations,
+                        s.min_separation_m.map_or("n/a".into(), |m| format!("{m:.2} m")),
+                        s.order_agreement.map_or("n/a".into(), |a| format!("{a:.3}")),
+                        s.throughput_veh_h,
+                        s.mean_delay_s,
+                        s.mean_batch_length,
+                        s.seed,
+                        s.wall_s,
+                        s.sim_s
+                    );
+                    println!("run directory: {}", out.run_dir.display());
+                    ExitCode::from(if safe && agreed { 0 } else { 1 })
                 }
+                Err(e) => fail(e),
+            }
+        }
+        Command::World {
+            run_dir,
+            connect,
+            agent_timeout_s,
+        } => {
+            init_tracing();
+            let manifest = match read_manifest(&run_dir) {
+                Ok(m) => m,
+                Err(e) => return fail(e),
+            };
+            let rt = match runtime(2) {
+                Ok(rt) => rt,
+                Err(e) => return fail(e),
+            };
+            let result = rt.block_on(async move {
+                let session = bus::open(&BusMode::Client(connect)).await?;
+                let cfg = etiquette_world::WorldConfig {
+                    manifest,
+                    run_dir,
+                    agent_timeout: Duration::from_secs_f64(agent_timeout_s),
+                };
+                let r = etiquette_world::run(cfg, session.clone(), ctrl_c())
+                    .await
+                    .map_err(|e| e.to_string());
+                let _ = session.close().await;
+                r
+            });
+            match result {
+                Ok(_) => ExitCode::SUCCESS,
+                Err(e) => fail(e),
+            }
+        }
+        Command::Agent {
+            run_dir,
+            connect,
+            id,
+        } => {
+            init_tracing();
+            let manifest = match read_manifest(&run_dir) {
+                Ok(m) => m,
+                Err(e) => return fail(e),
+            };
+            let rt = match runtime(1) {
+                Ok(rt) => rt,
+                Err(e) => return fail(e),
+            };
+            let result = rt.block_on(async move {
+                let session = bus::open(&BusMode::Client(connect)).await?;
+                let cfg = etiquette_agent::AgentConfig {
+                    manifest,
+                    id: VehicleId::new(id),
+                    run_dir,
+                };
+                let r = etiquette_agent::run(cfg, session.clone(), ctrl_c())
+                    .await
+                    .map_err(|e| e.to_string());
+                let _ = session.close().await;
+                r
+            });
+            match result {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => fail(e),
             }
         }
     }

@@ -7,9 +7,15 @@
 //!
 //! Modules:
 //! - [`cli`]: the command line, parsed once into typed options.
+//! - [`bus`]: bus arguments to a `zenoh::Config`, in one place.
+//! - [`run`]: `etiquette run`, the launcher.
+//! - [`summary`]: merging the run record into `summary.json`.
 //! - [`solve`]: `etiquette solve`, the least-action order of one snapshot.
 
+pub mod bus;
 pub mod cli;
+pub mod run;
 pub mod solve;
+pub mod summary;
 
 pub use cli::main_entry;

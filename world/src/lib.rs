@@ -1,1 +1,594 @@
-//! placeholder
+//! The world process: the plant and the referee.
+//!
+//! [`run`] owns the clock. Each step, in order:
+//! 1. insert the vehicles whose arrival time has come, one per route at a
+//!    time, once the entrance is clear and their agent's liveliness token is
+//!    up (a blocked entrance queues them outside the arm);
+//! 2. publish every vehicle's odometry to its agent, then the tick;
+//! 3. lockstep: wait for every active agent's command for this tick (an
+//!    agent whose token vanishes is *lost*: the world brakes its vehicle,
+//!    which stays an obstacle; one that stays silent past the timeout is
+//!    *unresponsive* for the tick and brakes); realtime: wait for the next
+//!    wall-clock tick and use the latest commands;
+//! 4. integrate every vehicle exactly ([`etiquette_common::dynamics::step`]);
+//! 5. record zone entries and exits, completions, and the ε-separation
+//!    check over every pair (a spatial grid, not O(N²));
+//! 6. write one trajectory row per vehicle.
+//!
+//! It writes `trajectories.csv`, `events.jsonl` and `world.json` into the
+//! run directory.
+
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
+use std::fs::File;
+use std::future::Future;
+use std::io::{BufWriter, Write};
+use std::path::PathBuf;
+use std::time::Duration;
+
+use etiquette_common::dynamics::{step, VehicleState};
+use etiquette_common::keys::Keys;
+use etiquette_common::run::{ClockMode, Manifest, RunRoad};
+use etiquette_common::scenario::Arrival;
+use etiquette_common::separation::{check_separation, Footprint};
+use etiquette_common::wire::{self, Message, Odometry, Tick};
+use etiquette_common::VehicleId;
+use serde::Serialize;
+use serde_json::json;
+use tokio::sync::mpsc;
+use zenoh::qos::CongestionControl;
+use zenoh::sample::SampleKind;
+use zenoh::Session;
+
+/// The world's configuration.
+#[derive(Debug, Clone)]
+pub struct WorldConfig {
+    /// The run's inputs.
+    pub manifest: Manifest,
+    /// Where to write the record.
+    pub run_dir: PathBuf,
+    /// How long (wall clock) to wait for an agent's command, or for its
+    /// liveliness token when its vehicle is due.
+    pub agent_timeout: Duration,
+}
+
+/// What the world found, also written to `world.json`.
+#[derive(Debug, Clone, Serialize, Default)]
+pub struct WorldReport {
+    /// Ticks simulated.
+    pub ticks: u64,
+    /// Simulated seconds.
+    pub sim_s: f64,
+    /// Vehicles inserted into the network.
+    pub inserted: usize,
+    /// Vehicles that left the network.
+    pub completed: usize,
+    /// Vehicles whose agent was lost.
+    pub lost: Vec<String>,
+    /// Ticks on which some agent was unresponsive.
+    pub unresponsive: u64,
+    /// Separation violations (pair-ticks below ε).
+    pub violations: u64,
+    /// Minimum footprint distance seen between any two vehicles (m).
+    pub min_separation_m: Option<f64>,
+    /// Messages on the command key that did not decode, by cause.
+    pub rejected_messages: BTreeMap<String, u64>,
+}
+
+/// Why the world stopped early.
+#[derive(Debug)]
+pub enum WorldError {
+    /// A zenoh operation failed.
+    Bus(String),
+    /// The record could not be written.
+    Io(std::io::Error),
+    /// An agent never came up.
+    AgentMissing(String),
+    /// The road could not be built.
+    Road(String),
+    /// Shut down from outside.
+    Interrupted,
+}
+
+impl std::fmt::Display for WorldError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Bus(e) => write!(f, "zenoh: {e}"),
+            Self::Io(e) => write!(f, "writing the run record: {e}"),
+            Self::AgentMissing(id) => write!(
+                f,
+                "the agent of vehicle {id} never declared its liveliness token"
+            ),
+            Self::Road(e) => write!(f, "road: {e}"),
+            Self::Interrupted => write!(f, "interrupted"),
+        }
+    }
+}
+
+impl std::error::Error for WorldError {}
+
+impl From<std::io::Error> for WorldError {
+    fn from(e: std::io::Error) -> Self {
+        Self::Io(e)
+    }
+}
+
+fn bus<E: std::fmt::Display>(e: E) -> WorldError {
+    WorldError::Bus(e.to_string())
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Status {
+    Active,
+    Lost,
+    Done,
+}
+
+#[derive(Debug)]
+struct Vehicle {
+    id: VehicleId,
+    route: usize,
+    state: VehicleState,
+    status: Status,
+    /// Command for the current tick (lockstep) or the latest (realtime).
+    cmd: Option<(u64, f64)>,
+    /// Per conflict point on the route: (point index, route distance, entered, exited).
+    zones: Vec<(usize, f64, bool, bool)>,
+    done_sent: bool,
+}
+
+enum Inbound {
+    Command(VehicleId, u64, f64),
+    Rejected(&'static str),
+    Alive(VehicleId, bool),
+}
+
+struct Record {
+    traj: BufWriter<File>,
+    events: BufWriter<File>,
+    dt: f64,
+}
+
+impl Record {
+    fn event(
+        &mut self,
+        k: u64,
+        t: f64,
+        event: &str,
+        fields: serde_json::Value,
+    ) -> std::io::Result<()> {
+        let mut obj = json!({"k": k, "t": round6(t), "event": event});
+        if let (Some(o), Some(f)) = (obj.as_object_mut(), fields.as_object()) {
+            for (key, v) in f {
+                o.insert(key.clone(), v.clone());
+            }
+        }
+        writeln!(self.events, "{obj}")
+    }
+}
+
+/// Rounds for the record, so that files are byte-stable and readable.
+fn round6(x: f64) -> f64 {
+    (x * 1e6).round() / 1e6
+}
+
+/// Runs the world until every vehicle has left, the scenario's time is up,
+/// or `shutdown` resolves.
+pub async fn run(
+    cfg: WorldConfig,
+    session: Session,
+    shutdown: impl Future<Output = ()>,
+) -> Result<WorldReport, WorldError> {
+    let m = &cfg.manifest;
+    let keys = Keys::new(&m.prefix);
+    let road = RunRoad::new(&m.scenario).map_err(WorldError::Road)?;
+    let p = m.scenario.params;
+    let dt = p.tick_s;
+    let end_t = m.scenario.end_s();
+    tracing::info!(seed = m.seed, prefix = %m.prefix, vehicles = m.demand.len(), "world starting");
+
+    let (tx, mut rx) = mpsc::unbounded_channel::<Inbound>();
+    let txc = tx.clone();
+    let cmd_sub = session
+        .declare_subscriber(keys.cmd_all())
+        .callback(move |sample| {
+            let id = VehicleId::new(Keys::last_chunk(sample.key_expr().as_str()));
+            let msg = match wire::decode(&sample.payload().to_bytes()) {
+                Ok(Message::Command(c)) => Inbound::Command(id, c.k, c.accel),
+                Ok(_) => Inbound::Rejected("wrong_kind"),
+                Err(e) => Inbound::Rejected(e.cause()),
+            };
+            let _ = txc.send(msg);
+        })
+        .await
+        .map_err(bus)?;
+    let txa = tx.clone();
+    let alive_sub = session
+        .liveliness()
+        .declare_subscriber(keys.alive_all())
+        .history(true)
+        .callback(move |sample| {
+            let id = VehicleId::new(Keys::last_chunk(sample.key_expr().as_str()));
+            let _ = txa.send(Inbound::Alive(id, sample.kind() == SampleKind::Put));
+        })
+        .await
+        .map_err(bus)?;
+
+    std::fs::create_dir_all(&cfg.run_dir)?;
+    let mut rec = Record {
+        traj: BufWriter::new(File::create(cfg.run_dir.join("trajectories.csv"))?),
+        events: BufWriter::new(File::create(cfg.run_dir.join("events.jsonl"))?),
+        dt,
+    };
+    writeln!(rec.traj, "k,t,id,route,s,v,a,x,y,heading")?;
+
+    let mut report = WorldReport::default();
+    let mut alive: BTreeSet<VehicleId> = BTreeSet::new();
+    let mut vehicles: Vec<Vehicle> = Vec::new();
+    let mut index: BTreeMap<VehicleId, usize> = BTreeMap::new();
+    // Arrivals not yet inserted, per route, in time order.
+    let mut queues: Vec<VecDeque<Arrival>> = vec![VecDeque::new(); road.routes.len()];
+    for a in &m.demand {
+        if let Some(q) = queues.get_mut(a.route_index) {
+            q.push_back(a.clone());
+        }
+    }
+    let cell = (p.length_m.hypot(p.width_m) + p.epsilon_m).max(m.scenario.sensing.cell_m);
+    let mut shutdown = std::pin::pin!(shutdown);
+    let mut ticker = tokio::time::interval(Duration::from_secs_f64(dt));
+    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+
+    let mut k: u64 = 0;
+    loop {
+        let t = k as f64 * dt;
+        drain(
+            &mut rx,
+            &mut alive,
+            &mut vehicles,
+            &index,
+            &mut report,
+            k,
+            None,
+        );
+        // 1. insertions
+        for (r, q) in queues.iter_mut().enumerate() {
+            while let Some(a) = q.front() {
+                if a.time_s > t + 1e-9 {
+                    break;
+                }
+                let clear = vehicles
+                    .iter()
+                    .filter(|v| v.route == r && v.status != Status::Done)
+                    .map(|v| v.state.s - p.length_m)
+                    .fold(f64::INFINITY, f64::min);
+                let need = p.gap_min_m + a.speed_mps * a.speed_mps / (2.0 * p.b_comf_mps2);
+                if clear < need {
+                    break;
+                }
+                // Wait for the agent's liveliness token.
+                let deadline = tokio::time::Instant::now() + cfg.agent_timeout;
+                while !alive.contains(&a.id) {
+                    tokio::select! {
+                        msg = rx.recv() => match msg {
+                            Some(msg) => apply(msg, &mut alive, &mut vehicles, &index, &mut report, k, None),
+                            None => return Err(WorldError::Bus("inbound channel closed".into())),
+                        },
+                        _ = tokio::time::sleep_until(deadline) => return Err(WorldError::AgentMissing(a.id.to_string())),
+                        _ = &mut shutdown => return Err(WorldError::Interrupted),
+                    }
+                }
+                let zones = road
+                    .points_on(r)
+                    .into_iter()
+                    .map(|(i, d)| (i, d, false, false))
+                    .collect();
+                index.insert(a.id.clone(), vehicles.len());
+                vehicles.push(Vehicle {
+                    id: a.id.clone(),
+                    route: r,
+                    state: VehicleState {
+                        s: 0.0,
+                        v: a.speed_mps,
+                        a: 0.0,
+                    },
+                    status: Status::Active,
+                    cmd: None,
+                    zones,
+                    done_sent: false,
+                });
+                report.inserted += 1;
+                rec.event(k, t, "spawn", json!({"id": a.id, "route": r, "arrival_s": a.time_s, "speed_mps": a.speed_mps}))?;
+                q.pop_front();
+            }
+        }
+        // 2. odometry, then the clock
+        for v in vehicles.iter_mut() {
+            if v.status == Status::Done && v.done_sent {
+                continue;
+            }
+            let done = v.status == Status::Done;
+            let odom = Odometry {
+                k,
+                s: v.state.s,
+                v: v.state.v,
+                a: v.state.a,
+                done,
+            };
+            session
+                .put(keys.odom(&v.id), wire::encode(&Message::Odometry(odom)))
+                .congestion_control(CongestionControl::Block)
+                .await
+                .map_err(bus)?;
+            v.done_sent = done;
+        }
+        session
+            .put(keys.clock(), wire::encode(&Message::Tick(Tick { k, t })))
+            .congestion_control(CongestionControl::Block)
+            .await
+            .map_err(bus)?;
+        let pending_arrivals = queues.iter().any(|q| !q.is_empty());
+        if t >= end_t || (!pending_arrivals && vehicles.iter().all(|v| v.status != Status::Active))
+        {
+            // Time is up: release every agent still driving or still queued.
+            let driving = vehicles
+                .iter()
+                .filter(|v| v.status == Status::Active)
+                .map(|v| (v.id.clone(), v.state));
+            let queued = queues
+                .iter()
+                .flatten()
+                .map(|a| (a.id.clone(), VehicleState::default()));
+            for (id, st) in driving.chain(queued).collect::<Vec<_>>() {
+                let odom = Odometry {
+                    k,
+                    s: st.s,
+                    v: st.v,
+                    a: st.a,
+                    done: true,
+                };
+                session
+                    .put(keys.odom(&id), wire::encode(&Message::Odometry(odom)))
+                    .congestion_control(CongestionControl::Block)
+                    .await
+                    .map_err(bus)?;
+            }
+            report.ticks = k;
+            report.sim_s = round6(t);
+            break;
+        }
+        // 3. commands
+        match m.mode {
+            ClockMode::Lockstep => {
+                let deadline = tokio::time::Instant::now() + cfg.agent_timeout;
+                loop {
+                    let waiting = vehicles
+                        .iter()
+                        .any(|v| v.status == Status::Active && v.cmd.is_none_or(|(ck, _)| ck != k));
+                    if !waiting {
+                        break;
+                    }
+                    tokio::select! {
+                        msg = rx.recv() => match msg {
+                            Some(msg) => apply(msg, &mut alive, &mut vehicles, &index, &mut report, k, Some(&mut rec)),
+                            None => return Err(WorldError::Bus("inbound channel closed".into())),
+                        },
+                        _ = tokio::time::sleep_until(deadline) => {
+                            report.unresponsive += 1;
+                            let silent: Vec<String> = vehicles.iter().filter(|v| v.status == Status::Active && v.cmd.is_none_or(|(ck, _)| ck != k)).map(|v| v.id.to_string()).collect();
+                            rec.event(k, t, "unresponsive", json!({"ids": silent}))?;
+                            break;
+                        }
+                        _ = &mut shutdown => return Err(WorldError::Interrupted),
+                    }
+                }
+            }
+            ClockMode::Realtime => {
+                tokio::select! {
+                    _ = ticker.tick() => {}
+                    _ = &mut shutdown => return Err(WorldError::Interrupted),
+                }
+                drain(
+                    &mut rx,
+                    &mut alive,
+                    &mut vehicles,
+                    &index,
+                    &mut report,
+                    k,
+                    Some(&mut rec),
+                );
+            }
+        }
+        // 4. integrate
+        for v in vehicles.iter_mut() {
+            if v.status == Status::Done {
+                continue;
+            }
+            let u = match (v.status, v.cmd) {
+                (Status::Lost, _) => lost_vehicle_accel(v, &p),
+                (_, Some((ck, u))) if ck == k || m.mode == ClockMode::Realtime => u,
+                _ => -p.b_max_mps2,
+            };
+            v.state = step(v.state, u, dt, &p);
+        }
+        let t1 = (k + 1) as f64 * dt;
+        // 5. zone events, completions, separation
+        for v in vehicles.iter_mut() {
+            if v.status == Status::Done {
+                continue;
+            }
+            for z in v.zones.iter_mut() {
+                if !z.2 && v.state.s >= z.1 - p.zone_half_m {
+                    z.2 = true;
+                    rec.event(
+                        k + 1,
+                        t1,
+                        "enter_zone",
+                        json!({"id": v.id, "point": z.0, "route": v.route, "v": round6(v.state.v)}),
+                    )?;
+                }
+                if z.2 && !z.3 && v.state.s - p.length_m >= z.1 + p.zone_half_m {
+                    z.3 = true;
+                    rec.event(
+                        k + 1,
+                        t1,
+                        "exit_zone",
+                        json!({"id": v.id, "point": z.0, "route": v.route}),
+                    )?;
+                }
+            }
+            let len = road.routes[v.route].path.length();
+            if v.state.s - p.length_m > len {
+                v.status = Status::Done;
+                report.completed += 1;
+                rec.event(k + 1, t1, "done", json!({"id": v.id}))?;
+            }
+        }
+        let present: Vec<(VehicleId, Footprint)> = vehicles
+            .iter()
+            .filter(|v| v.status != Status::Done)
+            .map(|v| {
+                (
+                    v.id.clone(),
+                    Footprint::on_route(
+                        &road.routes[v.route].path,
+                        v.state.s,
+                        p.length_m,
+                        p.width_m,
+                    ),
+                )
+            })
+            .collect();
+        let sep = check_separation(&present, p.epsilon_m, cell);
+        if let Some(min) = &sep.min {
+            report.min_separation_m = Some(
+                report
+                    .min_separation_m
+                    .map_or(min.distance_m, |m: f64| m.min(min.distance_m)),
+            );
+        }
+        for viol in &sep.violations {
+            report.violations += 1;
+            rec.event(
+                k + 1,
+                t1,
+                "violation",
+                json!({"a": viol.a, "b": viol.b, "distance_m": round6(viol.distance_m)}),
+            )?;
+        }
+        // 6. trajectories
+        for v in vehicles.iter().filter(|v| v.status != Status::Done) {
+            let pose = road.routes[v.route].path.pose_at(v.state.s);
+            writeln!(
+                rec.traj,
+                "{},{:.2},{},{},{:.4},{:.4},{:.4},{:.3},{:.3},{:.4}",
+                k + 1,
+                t1,
+                v.id,
+                v.route,
+                v.state.s,
+                v.state.v,
+                v.state.a,
+                pose.position.x,
+                pose.position.y,
+                pose.heading
+            )?;
+        }
+        k += 1;
+    }
+    rec.traj.flush()?;
+    rec.events.flush()?;
+    report.min_separation_m = report.min_separation_m.map(round6);
+    std::fs::write(
+        cfg.run_dir.join("world.json"),
+        serde_json::to_vec_pretty(&report).unwrap_or_default(),
+    )?;
+    drop(cmd_sub);
+    drop(alive_sub);
+    tracing::info!(
+        ticks = report.ticks,
+        violations = report.violations,
+        "world done"
+    );
+    Ok(report)
+}
+
+/// A vehicle whose agent is gone: brake to a stop, unless that would stop
+/// it inside a conflict zone, in which case it holds its speed until its
+/// rear is out. It stays an obstacle either way.
+fn lost_vehicle_accel(v: &Vehicle, p: &etiquette_common::Params) -> f64 {
+    let stop = v.state.v * v.state.v / (2.0 * p.b_max_mps2);
+    for &(_, d, _, exited) in &v.zones {
+        if exited {
+            continue;
+        }
+        let entry = d - p.zone_half_m;
+        let inside = v.state.s >= entry;
+        if inside || v.state.s + stop > entry {
+            return 0.0;
+        }
+        break;
+    }
+    -p.b_max_mps2
+}
+
+fn drain(
+    rx: &mut mpsc::UnboundedReceiver<Inbound>,
+    alive: &mut BTreeSet<VehicleId>,
+    vehicles: &mut [Vehicle],
+    index: &BTreeMap<VehicleId, usize>,
+    report: &mut WorldReport,
+    k: u64,
+    mut rec: Option<&mut Record>,
+) {
+    while let Ok(msg) = rx.try_recv() {
+        apply(msg, alive, vehicles, index, report, k, rec.as_deref_mut());
+    }
+}
+
+fn apply(
+    msg: Inbound,
+    alive: &mut BTreeSet<VehicleId>,
+    vehicles: &mut [Vehicle],
+    index: &BTreeMap<VehicleId, usize>,
+    report: &mut WorldReport,
+    k: u64,
+    rec: Option<&mut Record>,
+) {
+    match msg {
+        Inbound::Command(id, ck, u) => {
+            if let Some(v) = index.get(&id).and_then(|&i| vehicles.get_mut(i)) {
+                if v.status == Status::Active && v.cmd.is_none_or(|(old, _)| ck >= old) {
+                    v.cmd = Some((ck, u));
+                }
+            }
+        }
+        Inbound::Rejected(cause) => {
+            *report
+                .rejected_messages
+                .entry(cause.to_owned())
+                .or_default() += 1
+        }
+        Inbound::Alive(id, up) => {
+            if up {
+                alive.insert(id);
+            } else {
+                alive.remove(&id);
+                if let Some(v) = index.get(&id).and_then(|&i| vehicles.get_mut(i)) {
+                    if v.status == Status::Active {
+                        v.status = Status::Lost;
+                        report.lost.push(id.to_string());
+                        tracing::warn!(id = %id, "agent lost: braking its vehicle");
+                        if let Some(rec) = rec {
+                            let t = k as f64 * rec.dt;
+                            let _ = rec.event(
+                                k,
+                                t,
+                                "agent_lost",
+                                json!({"id": id, "s": v.state.s, "v": v.state.v}),
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+}

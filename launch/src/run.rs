@@ -1,0 +1,300 @@
+//! `etiquette run`: the launcher.
+//!
+//! Validates the scenario, draws the demand from the seed, writes the
+//! manifest, opens the embedded zenoh router (unless `--connect` names
+//! external ones), starts `etiquette world` and one `etiquette agent` per
+//! vehicle shortly before its arrival, reaps every child, merges the run
+//! record into `summary.json` and returns the verdict. Children are spawned
+//! with `kill_on_drop`, and on Ctrl-C or any failure every child still
+//! running is killed and reaped: no orphans.
+
+use std::collections::BTreeMap;
+use std::future::Future;
+use std::path::{Path, PathBuf};
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+
+use etiquette_common::consensus::Policy;
+use etiquette_common::keys::{valid_run_prefix, Keys};
+use etiquette_common::run::{ClockMode, Manifest};
+use etiquette_common::scenario::Scenario;
+use etiquette_common::wire::{self, Message};
+use tokio::process::{Child, Command};
+use tokio::sync::mpsc;
+
+use crate::bus::{self, BusMode};
+use crate::summary::{summarize, Summary};
+
+/// Simulated seconds before its arrival that a vehicle's agent is started.
+pub const SPAWN_LEAD_S: f64 = 3.0;
+
+/// Options of `etiquette run`, validated.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// The scenario file.
+    pub scenario: PathBuf,
+    /// Overrides the scenario's seed.
+    pub seed: Option<u64>,
+    /// Clock mode.
+    pub mode: ClockMode,
+    /// Ordering policy.
+    pub policy: Policy,
+    /// Router listen endpoint (default: a free loopback port).
+    pub listen: Option<String>,
+    /// External routers; no embedded router when given.
+    pub connect: Vec<String>,
+    /// Run directory (default `runs/<scenario>-<seed>[-fcfs]`).
+    pub out: Option<PathBuf>,
+    /// Agents to SIGKILL at a simulated time: `(id, t)`.
+    pub crash: Vec<(String, f64)>,
+    /// Wall-clock timeout for an agent's command or start.
+    pub agent_timeout: Duration,
+}
+
+/// How a run ended.
+#[derive(Debug)]
+pub struct RunOutcome {
+    /// The merged summary.
+    pub summary: Summary,
+    /// Where the record is.
+    pub run_dir: PathBuf,
+}
+
+/// A failure: bad input or a process failure (exit 2).
+pub type RunError = String;
+
+fn spawn_child(exe: &Path, args: &[String], log: &Path) -> Result<Child, RunError> {
+    let log_file =
+        std::fs::File::create(log).map_err(|e| format!("cannot create {}: {e}", log.display()))?;
+    Command::new(exe)
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::from(log_file))
+        // Fewer zenoh threads per process: lower CPU and latency (DESIGN.md).
+        .env("ZENOH_RUNTIME", "(rx: (handover: app), acc: (handover: app), tx: (handover: app), net: (handover: app))")
+        .kill_on_drop(true)
+        .spawn()
+        .map_err(|e| format!("cannot start {}: {e}", exe.display()))
+}
+
+/// Kills and reaps every child still running.
+async fn kill_all(children: &mut Vec<(String, Child)>) {
+    for (_, c) in children.iter_mut() {
+        let _ = c.start_kill();
+    }
+    for (_, c) in children.iter_mut() {
+        let _ = c.wait().await;
+    }
+    children.clear();
+}
+
+/// Runs a scenario as processes; see the module doc.
+pub async fn run(
+    opts: RunOptions,
+    shutdown: impl Future<Output = ()>,
+) -> Result<RunOutcome, RunError> {
+    let scenario = Scenario::load(&opts.scenario).map_err(|e| e.to_string())?;
+    let seed = opts.seed.unwrap_or(scenario.seed);
+    let demand = scenario.draw_demand(seed);
+    tracing::info!(scenario = %scenario.name, seed, vehicles = demand.len(), "run starting");
+    let policy_tag = match opts.policy {
+        Policy::LeastAction => String::new(),
+        Policy::Fcfs => "-fcfs".into(),
+    };
+    let run_dir = opts.out.clone().unwrap_or_else(|| {
+        PathBuf::from("runs").join(format!("{}-{seed}{policy_tag}", scenario.name))
+    });
+    if run_dir.join("agents").exists() {
+        std::fs::remove_dir_all(run_dir.join("agents"))
+            .map_err(|e| format!("cannot clear {}: {e}", run_dir.display()))?;
+    }
+    std::fs::create_dir_all(run_dir.join("logs"))
+        .map_err(|e| format!("cannot create {}: {e}", run_dir.display()))?;
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_nanos());
+    let prefix = format!("{}-{seed}-{}-{nanos}", scenario.name, std::process::id());
+    if !valid_run_prefix(&prefix) {
+        return Err(format!(
+            "scenario name {:?} makes an invalid key prefix",
+            scenario.name
+        ));
+    }
+    let manifest = Manifest {
+        scenario: scenario.clone(),
+        seed,
+        demand: demand.clone(),
+        policy: opts.policy,
+        mode: opts.mode,
+        prefix: prefix.clone(),
+        version: env!("CARGO_PKG_VERSION").to_owned(),
+    };
+    let manifest_path = run_dir.join("manifest.json");
+    std::fs::write(
+        &manifest_path,
+        serde_json::to_vec_pretty(&manifest).map_err(|e| e.to_string())?,
+    )
+    .map_err(|e| format!("cannot write {}: {e}", manifest_path.display()))?;
+
+    // The bus: an embedded router, or external ones.
+    let endpoints = if opts.connect.is_empty() {
+        let listen = match &opts.listen {
+            Some(l) => l.clone(),
+            None => format!("tcp/127.0.0.1:{}", bus::free_loopback_port()?),
+        };
+        vec![listen]
+    } else {
+        opts.connect.clone()
+    };
+    let mode = if opts.connect.is_empty() {
+        BusMode::Router(endpoints.clone())
+    } else {
+        BusMode::Client(endpoints.clone())
+    };
+    let session = bus::open(&mode).await?;
+    let keys = Keys::new(&prefix);
+    let (ttx, mut trx) = mpsc::unbounded_channel::<f64>();
+    let _clock = session
+        .declare_subscriber(keys.clock())
+        .callback(move |s| {
+            if let Ok(Message::Tick(t)) = wire::decode(&s.payload().to_bytes()) {
+                let _ = ttx.send(t.t);
+            }
+        })
+        .await
+        .map_err(|e| format!("zenoh: {e}"))?;
+
+    let exe =
+        std::env::current_exe().map_err(|e| format!("cannot locate the etiquette binary: {e}"))?;
+    let common_args = |sub: &str| -> Vec<String> {
+        let mut a = vec![
+            sub.to_owned(),
+            "--run-dir".into(),
+            run_dir.display().to_string(),
+        ];
+        for ep in &endpoints {
+            a.push("--connect".into());
+            a.push(ep.clone());
+        }
+        a
+    };
+    let started = Instant::now();
+    let mut world_args = common_args("world");
+    world_args.push("--agent-timeout-s".into());
+    world_args.push(opts.agent_timeout.as_secs_f64().to_string());
+    let mut world = spawn_child(&exe, &world_args, &run_dir.join("logs").join("world.log"))?;
+    let mut agents: Vec<(String, Child)> = Vec::new();
+    let mut next = 0usize;
+    let mut crash = opts.crash.clone();
+    let mut failures: Vec<String> = Vec::new();
+    let mut peak = 0usize;
+    let mut sim_t = 0.0f64;
+    let mut shutdown = std::pin::pin!(shutdown);
+    let spawn_due =
+        |t: f64, agents: &mut Vec<(String, Child)>, next: &mut usize| -> Result<(), RunError> {
+            while *next < demand.len() && demand[*next].time_s - SPAWN_LEAD_S <= t {
+                let id = demand[*next].id.to_string();
+                let mut args = common_args("agent");
+                args.push("--id".into());
+                args.push(id.clone());
+                let child =
+                    spawn_child(&exe, &args, &run_dir.join("logs").join(format!("{id}.log")))?;
+                agents.push((id, child));
+                *next += 1;
+            }
+            Ok(())
+        };
+    if let Err(e) = spawn_due(0.0, &mut agents, &mut next) {
+        let _ = world.start_kill();
+        let _ = world.wait().await;
+        kill_all(&mut agents).await;
+        return Err(e);
+    }
+    let world_status = loop {
+        tokio::select! {
+            status = world.wait() => break status.map_err(|e| e.to_string()),
+            t = trx.recv() => {
+                let Some(t) = t else { continue };
+                sim_t = t;
+                if let Err(e) = spawn_due(t, &mut agents, &mut next) {
+                    failures.push(e);
+                    break Err("spawn failed".into());
+                }
+                // crash faults: SIGKILL the named agents at their time
+                let mut i = 0;
+                while i < crash.len() {
+                    if crash[i].1 <= t {
+                        let (id, _) = crash.remove(i);
+                        if let Some((_, c)) = agents.iter_mut().find(|(a, _)| *a == id) {
+                            tracing::warn!(id = %id, t, "crash fault: killing agent");
+                            let _ = c.start_kill();
+                        }
+                    } else {
+                        i += 1;
+                    }
+                }
+                // reap finished agents
+                let mut k = 0;
+                while k < agents.len() {
+                    match agents[k].1.try_wait() {
+                        Ok(Some(status)) => {
+                            let (id, _) = agents.remove(k);
+                            if !status.success() && !opts.crash.iter().any(|(c, _)| *c == id) {
+                                failures.push(format!("agent {id} exited with {status}"));
+                            }
+                        }
+                        _ => k += 1,
+                    }
+                }
+                peak = peak.max(agents.len() + 1);
+            }
+            _ = &mut shutdown => {
+                let _ = world.start_kill();
+                let _ = world.wait().await;
+                kill_all(&mut agents).await;
+                let _ = session.close().await;
+                return Err("interrupted".into());
+            }
+        }
+    };
+    // The world is done: every agent was released; reap them, killing any
+    // that do not exit within the timeout.
+    let deadline = tokio::time::Instant::now() + opts.agent_timeout;
+    for (id, c) in agents.iter_mut() {
+        match tokio::time::timeout_at(deadline, c.wait()).await {
+            Ok(Ok(status)) if status.success() || opts.crash.iter().any(|(x, _)| x == id) => {}
+            Ok(Ok(status)) => failures.push(format!("agent {id} exited with {status}")),
+            _ => {
+                failures.push(format!("agent {id} did not exit; killed"));
+            }
+        }
+    }
+    kill_all(&mut agents).await;
+    let _ = session.close().await;
+    let world_status = world_status?;
+    if !world_status.success() {
+        let log =
+            std::fs::read_to_string(run_dir.join("logs").join("world.log")).unwrap_or_default();
+        let tail: Vec<&str> = log.lines().rev().take(5).collect();
+        failures.push(format!(
+            "world exited with {world_status}: {}",
+            tail.into_iter().rev().collect::<Vec<_>>().join(" | ")
+        ));
+    }
+    if !failures.is_empty() {
+        return Err(format!("process failure: {}", failures.join("; ")));
+    }
+    let wall_s = started.elapsed().as_secs_f64();
+    let mut extra = BTreeMap::new();
+    extra.insert("peak_processes".to_owned(), serde_json::json!(peak + 1));
+    let _ = sim_t;
+    let summary = summarize(&run_dir, &manifest, wall_s, extra)
+        .map_err(|e| format!("merging the run record: {e}"))?;
+    std::fs::write(
+        run_dir.join("summary.json"),
+        serde_json::to_vec_pretty(&summary).map_err(|e| e.to_string())?,
+    )
+    .map_err(|e| format!("cannot write summary.json: {e}"))?;
+    Ok(RunOutcome { summary, run_dir })
+}
