@@ -1,0 +1,101 @@
+//! A listener on the whole key space for a whole run: it sees only the key
+//! families of DESIGN.md's table, and every payload decodes as the message
+//! its family carries. The run uses the test's own router (`--connect`), so
+//! the listener is up before the first message and hears nothing else.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use etiquette_common::keys::{Family, Keys, ROOT};
+use etiquette_common::wire::{decode, Message};
+
+const BIN: &str = env!("CARGO_BIN_EXE_etiquette-under-test");
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn only_state_travels_on_the_bus() {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let mut c = zenoh::Config::default();
+    c.insert_json5("mode", "\"router\"").unwrap();
+    c.insert_json5("listen/endpoints", &format!("[\"{endpoint}\"]"))
+        .unwrap();
+    c.insert_json5("scouting/multicast/enabled", "false")
+        .unwrap();
+    c.insert_json5("scouting/gossip/enabled", "false").unwrap();
+    let session = zenoh::open(c).await.unwrap();
+    let seen: Arc<Mutex<Vec<(String, Vec<u8>)>>> = Arc::default();
+    let sink = Arc::clone(&seen);
+    let _sub = session
+        .declare_subscriber(format!("{ROOT}/**"))
+        .callback(move |s| {
+            sink.lock().unwrap().push((
+                s.key_expr().as_str().to_owned(),
+                s.payload().to_bytes().to_vec(),
+            ))
+        })
+        .await
+        .unwrap();
+    let dir = std::env::temp_dir().join(format!("etiquette-test-bus-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let child = tokio::process::Command::new(BIN)
+        .args([
+            "run",
+            "scenarios/cross-smoke.toml",
+            "--connect",
+            &endpoint,
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .current_dir(&repo)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .kill_on_drop(true)
+        .spawn()
+        .unwrap();
+    let out = tokio::time::timeout(Duration::from_secs(300), child.wait_with_output())
+        .await
+        .expect("run finished in time")
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap();
+    let keys = Keys::new(manifest["prefix"].as_str().unwrap());
+    let seen = seen.lock().unwrap();
+    assert!(seen.len() > 100, "the listener heard the run");
+    let mut families: BTreeMap<&str, usize> = BTreeMap::new();
+    for (key, payload) in seen.iter() {
+        let family = keys
+            .family(key)
+            .unwrap_or_else(|| panic!("key outside the table: {key}"));
+        let msg = decode(payload).unwrap_or_else(|e| panic!("{key}: payload does not decode: {e}"));
+        let name = match (&family, &msg) {
+            (Family::Clock, Message::Tick(_)) => "clock",
+            (Family::Odometry(_), Message::Odometry(_)) => "odom",
+            (Family::Command(_), Message::Command(_)) => "cmd",
+            (Family::Cell(_, _, id), Message::Beacon(b)) if b.id.as_str() == id => "cell",
+            _ => panic!("{key} carries {msg:?}"),
+        };
+        *families.entry(name).or_default() += 1;
+    }
+    assert_eq!(
+        families.keys().copied().collect::<Vec<_>>(),
+        ["cell", "clock", "cmd", "odom"],
+        "{families:?}"
+    );
+    session.close().await.unwrap();
+}

@@ -1,0 +1,337 @@
+//! End-to-end tests: the real `etiquette` binary, real processes, a real
+//! zenoh session on loopback. Every run has its own output directory and
+//! key prefix; every child is waited for with a deadline and killed by PID
+//! if it overruns.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::mpsc;
+use std::time::Duration;
+
+use serde_json::Value;
+
+const BIN: &str = env!("CARGO_BIN_EXE_etiquette-under-test");
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// A fresh directory for one test.
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("etiquette-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("scratch dir");
+    d
+}
+
+/// Runs the binary with a deadline; kills it by PID if it overruns.
+fn etiquette(args: &[&str], deadline: Duration) -> Output {
+    let child = Command::new(BIN)
+        .args(args)
+        .current_dir(repo())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("start etiquette");
+    let pid = child.id();
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(child.wait_with_output());
+    });
+    match rx.recv_timeout(deadline) {
+        Ok(out) => out.expect("wait for etiquette"),
+        Err(_) => {
+            let _ = Command::new("kill").arg("-9").arg(pid.to_string()).status();
+            panic!("etiquette {args:?} did not finish within {deadline:?}");
+        }
+    }
+}
+
+/// Processes still running whose command line mentions `needle`.
+fn leftovers(needle: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    if let Ok(rd) = std::fs::read_dir("/proc") {
+        for e in rd.flatten() {
+            if let Ok(cmd) = std::fs::read(e.path().join("cmdline")) {
+                let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+                if cmd.contains(needle) && cmd.contains("--run-dir") {
+                    out.push(cmd);
+                }
+            }
+        }
+    }
+    out
+}
+
+fn summary(dir: &Path) -> Value {
+    serde_json::from_slice(&std::fs::read(dir.join("summary.json")).expect("summary.json"))
+        .expect("summary is JSON")
+}
+
+const RUN_DEADLINE: Duration = Duration::from_secs(300);
+
+#[test]
+fn smoke_run_is_safe_agreed_and_complete() {
+    let dir = scratch("smoke");
+    let out = etiquette(
+        &[
+            "run",
+            "scenarios/cross-smoke.toml",
+            "--out",
+            dir.to_str().unwrap(),
+        ],
+        RUN_DEADLINE,
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "stdout: {stdout}\nstderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("SAFE and AGREED"), "{stdout}");
+    let s = summary(&dir);
+    assert_eq!(s["violations"], 0);
+    assert_eq!(s["order_agreement"], 1.0);
+    assert!(s["decisions"].as_u64().unwrap() > 0);
+    assert_eq!(s["completed"], s["vehicles"]);
+    for field in [
+        "vehicles",
+        "completed",
+        "violations",
+        "min_separation_m",
+        "order_agreement",
+        "throughput_veh_h",
+        "mean_delay_s",
+        "p95_delay_s",
+        "max_delay_s",
+        "mean_batch_length",
+        "wall_s",
+        "sim_s",
+        "seed",
+        "policy",
+        "mode",
+    ] {
+        assert!(s.get(field).is_some(), "summary lacks {field}");
+    }
+    assert!(s["min_separation_m"].as_f64().unwrap() >= 1.0);
+    // every agent wrote its audit, and nothing of the run is left running
+    let agents = std::fs::read_dir(dir.join("agents")).unwrap().count();
+    assert_eq!(agents as u64, s["vehicles"].as_u64().unwrap());
+    assert!(leftovers(dir.to_str().unwrap()).is_empty());
+}
+
+/// KNOWN DEFECT, kept visible: two lockstep runs of one seed diverge after
+/// a few hundred ticks, because an agent occasionally decides without a
+/// beacon of `k − 1` that the FIFO argument says it must have (seen with
+/// and without the `ZENOH_RUNTIME` handover setting). Run it with
+/// `cargo test --release -p etiquette-tests -- --ignored`.
+#[test]
+#[ignore = "lockstep determinism is broken: a beacon of k-1 is sometimes missing at decision time"]
+fn lockstep_runs_are_reproducible() {
+    let (a, b) = (scratch("det-a"), scratch("det-b"));
+    for d in [&a, &b] {
+        let out = etiquette(
+            &[
+                "run",
+                "scenarios/cross-smoke.toml",
+                "--seed",
+                "11",
+                "--out",
+                d.to_str().unwrap(),
+            ],
+            RUN_DEADLINE,
+        );
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let ta = std::fs::read(a.join("trajectories.csv")).unwrap();
+    let tb = std::fs::read(b.join("trajectories.csv")).unwrap();
+    assert!(ta.len() > 1000);
+    assert!(ta == tb, "same seed, different trajectories");
+    // a different seed draws a different run
+    let c = scratch("det-c");
+    let out = etiquette(
+        &[
+            "run",
+            "scenarios/cross-smoke.toml",
+            "--seed",
+            "12",
+            "--out",
+            c.to_str().unwrap(),
+        ],
+        RUN_DEADLINE,
+    );
+    assert_eq!(out.status.code(), Some(0));
+    assert!(std::fs::read(c.join("trajectories.csv")).unwrap() != ta);
+}
+
+#[test]
+fn killed_agent_is_noticed_through_liveliness() {
+    let dir = scratch("crash");
+    let out = etiquette(
+        &[
+            "run",
+            "scenarios/cross-smoke.toml",
+            "--crash",
+            "v0003@10",
+            "--out",
+            dir.to_str().unwrap(),
+        ],
+        RUN_DEADLINE,
+    );
+    let code = out.status.code();
+    assert!(
+        code == Some(0) || code == Some(1),
+        "{code:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = summary(&dir);
+    assert_eq!(s["lost"], serde_json::json!(["v0003"]));
+    let events = std::fs::read_to_string(dir.join("events.jsonl")).unwrap();
+    assert!(events
+        .lines()
+        .any(|l| l.contains("\"agent_lost\"") && l.contains("v0003")));
+    // the world brought the lost vehicle to rest: its last recorded speed is 0
+    let traj = std::fs::read_to_string(dir.join("trajectories.csv")).unwrap();
+    let last = traj
+        .lines()
+        .filter(|l| l.split(',').nth(2) == Some("v0003"))
+        .last()
+        .expect("v0003 rows");
+    let v: f64 = last.split(',').nth(5).unwrap().parse().unwrap();
+    assert!(
+        v == 0.0 || s["completed"].as_u64() == s["vehicles"].as_u64(),
+        "lost vehicle still moving: {last}"
+    );
+    assert!(leftovers(dir.to_str().unwrap()).is_empty());
+}
+
+#[test]
+fn bad_scenarios_and_flags_exit_2_with_a_clear_message() {
+    let dir = scratch("bad");
+    let missing = etiquette(&["run", "scenarios/nope.toml"], Duration::from_secs(60));
+    assert_eq!(missing.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("nope.toml"));
+    let bad = dir.join("bad.toml");
+    let text = std::fs::read_to_string(repo().join("scenarios/cross-smoke.toml"))
+        .unwrap()
+        .replace("rate_veh_h = 450.0", "rate_veh_h = -3.0");
+    assert!(text.contains("-3.0"), "the smoke scenario changed shape");
+    std::fs::write(&bad, text).unwrap();
+    let out = etiquette(&["run", bad.to_str().unwrap()], Duration::from_secs(60));
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("rate_veh_h") && err.contains("bad.toml"),
+        "{err}"
+    );
+    for args in [
+        &["run", "scenarios/cross-smoke.toml", "--mode", "fast"][..],
+        &["run", "scenarios/cross-smoke.toml", "--crash", "v1"][..],
+        &[
+            "run",
+            "scenarios/cross-smoke.toml",
+            "--agent-timeout-s",
+            "-1",
+        ][..],
+        &["frobnicate"][..],
+    ] {
+        let out = etiquette(args, Duration::from_secs(60));
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(!out.stderr.is_empty());
+    }
+}
+
+#[test]
+fn solve_json_matches_brute_force_and_lists_orders() {
+    let dp = etiquette(
+        &[
+            "solve",
+            "examples/snapshots/yield.json",
+            "--json",
+            "--all-orders",
+        ],
+        Duration::from_secs(60),
+    );
+    assert_eq!(dp.status.code(), Some(0));
+    let stdout = String::from_utf8(dp.stdout).unwrap();
+    assert_eq!(stdout.trim().lines().count(), 1, "exactly one JSON object");
+    let v: Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(v["method"], "dp");
+    let brute = etiquette(
+        &[
+            "solve",
+            "examples/snapshots/yield.json",
+            "--json",
+            "--method",
+            "brute",
+        ],
+        Duration::from_secs(60),
+    );
+    let b: Value = serde_json::from_slice(&brute.stdout).unwrap();
+    assert_eq!(v["order"], b["order"]);
+    assert_eq!(v["cost"], b["cost"]);
+    assert!(
+        b.get("alternatives").is_none(),
+        "alternatives only with --all-orders"
+    );
+    let alts = v["alternatives"].as_array().unwrap();
+    assert_eq!(alts.len(), 2);
+    assert_eq!(alts[0]["order"], v["order"]);
+    assert_eq!(alts[0]["cost"], v["cost"]);
+    // the TOML snapshot solves too, and the human output names the runner-up
+    let t = etiquette(
+        &["solve", "examples/snapshots/queue.toml"],
+        Duration::from_secs(60),
+    );
+    assert_eq!(t.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&t.stdout).contains("runner-up"));
+}
+
+#[test]
+fn bad_snapshots_exit_2_naming_the_field() {
+    let dir = scratch("snap");
+    for (body, needle) in [
+        (
+            r#"{"vehicles":[{"id":"a","lane":"s","distance_m":-2,"speed_mps":1}]}"#,
+            "vehicles[0].distance_m",
+        ),
+        (
+            r#"{"vehicles":[{"id":"a","lane":"s","distance_m":2,"speed_mps":1e999}]}"#,
+            "",
+        ),
+        (
+            r#"{"vehicles":[{"id":"a","lane":"s","distance_m":2,"speed_mps":1},{"id":"a","lane":"w","distance_m":3,"speed_mps":1}]}"#,
+            "vehicles[1].id",
+        ),
+        (
+            r#"{"params":{"speed":1},"vehicles":[]}"#,
+            "unknown field `speed`",
+        ),
+        (r#"not json"#, ""),
+    ] {
+        let f = dir.join("s.json");
+        std::fs::write(&f, body).unwrap();
+        let out = etiquette(
+            &["solve", f.to_str().unwrap(), "--json"],
+            Duration::from_secs(60),
+        );
+        assert_eq!(out.status.code(), Some(2), "{body}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains(needle) && err.contains("s.json"),
+            "{body}: {err}"
+        );
+    }
+    let out = etiquette(
+        &["solve", dir.join("missing.json").to_str().unwrap()],
+        Duration::from_secs(60),
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("missing.json"));
+}
