@@ -98,6 +98,30 @@ struct Heard {
     rejected: BTreeMap<String, u64>,
 }
 
+/// The plan being tracked, anchored where and when it was made.
+#[derive(Debug)]
+struct Tracked {
+    /// Route distance (m) and time (s) of the snapshot it was planned from.
+    s0: f64,
+    t0: f64,
+    /// Its entry time (s), absolute.
+    t_in_abs: f64,
+    /// Its motion, relative to `(s0, t0)`.
+    trajectory: etiquette_common::trajectory::Trajectory,
+    /// The order it belongs to.
+    order: Vec<VehicleId>,
+}
+
+/// One message on the bus, blocking rather than dropping when congested:
+/// lockstep relies on every beacon and command arriving.
+async fn publish(session: &Session, key: String, msg: &Message) -> Result<(), AgentError> {
+    session
+        .put(key, wire::encode(msg))
+        .congestion_control(CongestionControl::Block)
+        .await
+        .map_err(bus)
+}
+
 /// Tracking gains: position (1/s²) and speed (1/s) errors to acceleration.
 const KP: f64 = 1.0;
 const KV: f64 = 2.0;
@@ -178,13 +202,7 @@ pub async fn run(
     let mut last_logged: Option<(Vec<VehicleId>, bool)> = None;
     let mut committed_logged = false;
     let mut own_last: Option<Beacon> = None;
-    let mut plan: Option<(
-        u64,
-        f64,
-        etiquette_common::planner::Plan,
-        f64,
-        Vec<VehicleId>,
-    )> = None; // (k0, s0, plan, t0, order)
+    let mut plan: Option<Tracked> = None;
     let dt = p.tick_s;
     let mut shutdown = std::pin::pin!(shutdown);
     loop {
@@ -238,11 +256,19 @@ pub async fn run(
             // acceleration) forever and never move. Others predict our exit
             // from the new, later plan, so keeping the earlier one is safe
             // for them; with nobody ahead, it is safe for us.
-            let keep = matches!(&plan, Some((_, _, old, old_t0, old_order))
-                if *old_order == d.order && d.order.first() == Some(&me)
-                    && d.plan.t_in + t0 >= old.t_in + old_t0 - 1e-9);
+            let keep = plan.as_ref().is_some_and(|old| {
+                old.order == d.order
+                    && d.order.first() == Some(&me)
+                    && d.plan.t_in + t0 >= old.t_in_abs - 1e-9
+            });
             if !keep {
-                plan = Some((k - 1, own.s, d.plan, t0, d.order.clone()));
+                plan = Some(Tracked {
+                    s0: own.s,
+                    t0,
+                    t_in_abs: d.plan.t_in + t0,
+                    trajectory: d.plan.trajectory(),
+                    order: d.order.clone(),
+                });
             }
             let key = (d.order.clone(), d.me_committed);
             if last_logged.as_ref() != Some(&key) || (d.me_committed && !committed_logged) {
@@ -254,7 +280,7 @@ pub async fn run(
                         "coupled": d.coupled, "order": d.order, "committed_prefix": d.committed,
                         "cost": d.cost, "runner_up_cost": d.runner_up_cost,
                         "me_committed": d.me_committed, "commit": d.me_committed && !committed_logged,
-                        "t_in": d.plan.t_in + (k - 1) as f64 * dt, "t_out": d.plan.t_out + (k - 1) as f64 * dt,
+                        "t_in": d.plan.t_in + t0, "t_out": d.plan.t_out + t0,
                     })
                 )?;
                 committed_logged |= d.me_committed;
@@ -263,9 +289,9 @@ pub async fn run(
         }
         // 3. command: track the plan, within the guards
         let mut u = match (&plan, next_point) {
-            (Some((_, s0, pl, t0, _)), Some(_)) => {
-                let want = pl.trajectory().at(t - t0);
-                want.a + KP * (s0 + want.s - odom.s) + KV * (want.v - odom.v)
+            (Some(tr), Some(_)) => {
+                let want = tr.trajectory.at(t - tr.t0);
+                want.a + KP * (tr.s0 + want.s - odom.s) + KV * (want.v - odom.v)
             }
             // past every conflict point: cruise
             (_, None) => 0.0,
@@ -299,22 +325,18 @@ pub async fn run(
             entered_at: arrival.time_s,
         };
         let (cx, cy) = cell_of(pose.position.x, pose.position.y, sensing.cell_m);
-        session
-            .put(
-                keys.beacon(cx, cy, &me),
-                wire::encode(&Message::Beacon(beacon.clone())),
-            )
-            .congestion_control(CongestionControl::Block)
-            .await
-            .map_err(bus)?;
-        session
-            .put(
-                keys.cmd(&me),
-                wire::encode(&Message::Command(Command { k, accel: u })),
-            )
-            .congestion_control(CongestionControl::Block)
-            .await
-            .map_err(bus)?;
+        publish(
+            &session,
+            keys.beacon(cx, cy, &me),
+            &Message::Beacon(beacon.clone()),
+        )
+        .await?;
+        publish(
+            &session,
+            keys.cmd(&me),
+            &Message::Command(Command { k, accel: u }),
+        )
+        .await?;
         own_last = Some(beacon);
         // keep the disc around the vehicle subscribed as it moves
         let mut wanted = fixed_cells.clone();

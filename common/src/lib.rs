@@ -1,6 +1,7 @@
 //! Etiquette's pure core: the least-action consensus model.
 //!
-//! Nothing here does I/O, reads a clock or draws an unseeded random number;
+//! Nothing here reads a clock or draws an unseeded random number, and the
+//! only I/O is `scenario::Scenario::load` reading a scenario file;
 //! every function is a plain function of its inputs, so the same model runs
 //! inside an agent process, the world, the `solve` command and the tests.
 //!

@@ -145,7 +145,7 @@ impl Snapshot {
                     allowed: format!("a unique id (vehicles[{j}] has it too)"),
                 });
             }
-            if !(v.distance_m >= 0.0) {
+            if v.distance_m.is_nan() || v.distance_m < 0.0 {
                 return Err(SnapshotError::Field {
                     field: format!("vehicles[{k}].distance_m"),
                     value: v.distance_m.to_string(),

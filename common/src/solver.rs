@@ -494,10 +494,11 @@ impl<'a> Dp<'a> {
             .collect()
     }
 
-    /// Places vehicle on `lane` after `label`; `None` if infeasible.
-    fn extend(&mut self, label: &Label, lane: usize, placed: usize) -> Option<Label> {
+    /// Places the `pos`-th vehicle of `lane` after `label`, which has
+    /// `placed` vehicles in all; `None` if infeasible.
+    fn extend(&mut self, label: &Label, lane: usize, pos: usize, placed: usize) -> Option<Label> {
         let pb = self.pb;
-        let i = pb.lanes[lane][placed_on(label, lane, &self.nodes, pb)];
+        let i = pb.lanes[lane][pos];
         let t_req = if label.node == NO_NODE {
             f64::NEG_INFINITY
         } else {
@@ -594,7 +595,7 @@ impl<'a> Dp<'a> {
             if pb.lanes[lane].get(counts[lane]) != Some(&i) {
                 return None;
             }
-            start = self.extend(&start, lane, k)?;
+            start = self.extend(&start, lane, counts[lane], k)?;
             state += self.weights[lane];
         }
         let mut table: Vec<Vec<Label>> = vec![Vec::new(); n_states];
@@ -608,14 +609,14 @@ impl<'a> Dp<'a> {
             let placed: usize = counts.iter().sum();
             let labels = std::mem::take(&mut table[s]);
             for label in &labels {
-                for l in 0..n_lanes {
-                    if counts[l] == pb.lanes[l].len() {
+                for (l, &pos) in counts.iter().enumerate() {
+                    let Some(&next_vehicle) = pb.lanes[l].get(pos) else {
+                        continue;
+                    };
+                    if s == state && forbid == Some(next_vehicle) {
                         continue;
                     }
-                    if s == state && forbid == Some(pb.lanes[l][counts[l]]) {
-                        continue;
-                    }
-                    if let Some(next) = self.extend(label, l, placed) {
+                    if let Some(next) = self.extend(label, l, pos, placed) {
                         let ns = s + self.weights[l];
                         let ncounts = self.counts(ns);
                         let mut bucket = std::mem::take(&mut table[ns]);
@@ -644,20 +645,6 @@ impl<'a> Dp<'a> {
             cost_q: best.cost,
             plans,
         })
-    }
-}
-
-/// How many vehicles of `lane` a label has placed.
-fn placed_on(label: &Label, lane: usize, nodes: &[Node], pb: &Problem) -> usize {
-    let last = label.lane_last[lane];
-    if last == NO_NODE {
-        0
-    } else {
-        let v = nodes[last as usize].vehicle;
-        pb.lanes[lane]
-            .iter()
-            .position(|&i| i == v)
-            .map_or(0, |p| p + 1)
     }
 }
 

@@ -234,7 +234,7 @@ mod tests {
                 a: 0.0,
                 x: 1.0,
                 y: -2.0,
-                heading: 3.14,
+                heading: 1.25,
                 length: 4.5,
                 entered_at: 2.0,
             }),

@@ -189,7 +189,6 @@ pub async fn run(
     let mut crash = opts.crash.clone();
     let mut failures: Vec<String> = Vec::new();
     let mut peak = 0usize;
-    let mut sim_t = 0.0f64;
     let mut shutdown = std::pin::pin!(shutdown);
     let spawn_due =
         |t: f64, agents: &mut Vec<(String, Child)>, next: &mut usize| -> Result<(), RunError> {
@@ -216,7 +215,6 @@ pub async fn run(
             status = world.wait() => break status.map_err(|e| e.to_string()),
             t = trx.recv() => {
                 let Some(t) = t else { continue };
-                sim_t = t;
                 if let Err(e) = spawn_due(t, &mut agents, &mut next) {
                     failures.push(e);
                     break Err("spawn failed".into());
@@ -288,7 +286,6 @@ pub async fn run(
     let wall_s = started.elapsed().as_secs_f64();
     let mut extra = BTreeMap::new();
     extra.insert("peak_processes".to_owned(), serde_json::json!(peak + 1));
-    let _ = sim_t;
     let summary = summarize(&run_dir, &manifest, wall_s, extra)
         .map_err(|e| format!("merging the run record: {e}"))?;
     std::fs::write(

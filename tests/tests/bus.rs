@@ -11,13 +11,15 @@ use std::time::Duration;
 use etiquette_common::keys::{Family, Keys, ROOT};
 use etiquette_common::wire::{decode, Message};
 
+/// A key and its payload, as heard.
+type Heard = (String, Vec<u8>);
+
 const BIN: &str = env!("CARGO_BIN_EXE_etiquette-under-test");
 
 fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
+        .and_then(|l| l.local_addr())
+        .expect("a free loopback port")
         .port()
 }
 
@@ -32,7 +34,7 @@ async fn only_state_travels_on_the_bus() {
         .unwrap();
     c.insert_json5("scouting/gossip/enabled", "false").unwrap();
     let session = zenoh::open(c).await.unwrap();
-    let seen: Arc<Mutex<Vec<(String, Vec<u8>)>>> = Arc::default();
+    let seen: Arc<Mutex<Vec<Heard>>> = Arc::default();
     let sink = Arc::clone(&seen);
     let _sub = session
         .declare_subscriber(format!("{ROOT}/**"))
@@ -75,7 +77,7 @@ async fn only_state_travels_on_the_bus() {
     let manifest: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap();
     let keys = Keys::new(manifest["prefix"].as_str().unwrap());
-    let seen = seen.lock().unwrap();
+    let seen = seen.lock().unwrap().clone();
     assert!(seen.len() > 100, "the listener heard the run");
     let mut families: BTreeMap<&str, usize> = BTreeMap::new();
     for (key, payload) in seen.iter() {

@@ -200,8 +200,7 @@ fn killed_agent_is_noticed_through_liveliness() {
     let traj = std::fs::read_to_string(dir.join("trajectories.csv")).unwrap();
     let last = traj
         .lines()
-        .filter(|l| l.split(',').nth(2) == Some("v0003"))
-        .last()
+        .rfind(|l| l.split(',').nth(2) == Some("v0003"))
         .expect("v0003 rows");
     let v: f64 = last.split(',').nth(5).unwrap().parse().unwrap();
     assert!(

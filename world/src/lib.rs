@@ -166,6 +166,16 @@ impl Record {
     }
 }
 
+/// One message on the bus, blocking rather than dropping when congested:
+/// lockstep relies on every message arriving.
+async fn publish(session: &Session, key: String, msg: &Message) -> Result<(), WorldError> {
+    session
+        .put(key, wire::encode(msg))
+        .congestion_control(CongestionControl::Block)
+        .await
+        .map_err(bus)
+}
+
 /// Rounds for the record, so that files are byte-stable and readable.
 fn round6(x: f64) -> f64 {
     (x * 1e6).round() / 1e6
@@ -313,18 +323,10 @@ pub async fn run(
                 a: v.state.a,
                 done,
             };
-            session
-                .put(keys.odom(&v.id), wire::encode(&Message::Odometry(odom)))
-                .congestion_control(CongestionControl::Block)
-                .await
-                .map_err(bus)?;
+            publish(&session, keys.odom(&v.id), &Message::Odometry(odom)).await?;
             v.done_sent = done;
         }
-        session
-            .put(keys.clock(), wire::encode(&Message::Tick(Tick { k, t })))
-            .congestion_control(CongestionControl::Block)
-            .await
-            .map_err(bus)?;
+        publish(&session, keys.clock(), &Message::Tick(Tick { k, t })).await?;
         let pending_arrivals = queues.iter().any(|q| !q.is_empty());
         if t >= end_t || (!pending_arrivals && vehicles.iter().all(|v| v.status != Status::Active))
         {
@@ -345,11 +347,7 @@ pub async fn run(
                     a: st.a,
                     done: true,
                 };
-                session
-                    .put(keys.odom(&id), wire::encode(&Message::Odometry(odom)))
-                    .congestion_control(CongestionControl::Block)
-                    .await
-                    .map_err(bus)?;
+                publish(&session, keys.odom(&id), &Message::Odometry(odom)).await?;
             }
             report.ticks = k;
             report.sim_s = round6(t);
