@@ -34,9 +34,10 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use etiquette_common::consensus::{decide, Decision, Observed};
+use etiquette_common::consensus::{decide_at, Decision, Observed};
 use etiquette_common::keys::{cell_of, cells_within, Keys};
-use etiquette_common::run::{ClockMode, Manifest, RunRoad};
+use etiquette_common::planner::{self, Approach};
+use etiquette_common::run::{ClockMode, Manifest, RouteZone, RunRoad};
 use etiquette_common::shield::{self, Seen};
 use etiquette_common::wire::{self, Beacon, Command, Message, Odometry};
 use etiquette_common::{Params, VehicleId};
@@ -106,8 +107,8 @@ struct Tracked {
     t_in_abs: f64,
     /// Its motion, relative to `(s0, t0)`.
     trajectory: etiquette_common::trajectory::Trajectory,
-    /// The order it belongs to.
-    order: Vec<VehicleId>,
+    /// The orders it belongs to, per zone of the chain.
+    orders: Vec<(usize, Vec<VehicleId>)>,
 }
 
 /// One message on the bus, blocking rather than dropping when congested:
@@ -128,8 +129,17 @@ const BLIND_TICKS: u64 = 10;
 /// speed; older ones count only for the shield.
 const CONSENSUS_MAX_AGE: u64 = 10;
 
+/// Most zones of one chain an agent decides at each tick (each is one
+/// exact solve); zones further along the chain are left to the shield.
+const MAX_CHAIN: usize = 6;
+
 /// Ticks a realtime command may lag behind the tick it was computed for.
 const REALTIME_LAG_TICKS: u64 = 3;
+
+/// Speed recovery after a zone: gain (1/s) on the speed error and the
+/// largest acceleration (m/s²) it asks for (gentle, below `a_max`).
+const RECOVER_GAIN: f64 = 0.5;
+const RECOVER_ACCEL: f64 = 1.5;
 
 /// Tracking gains: position (1/s²) and speed (1/s) errors to acceleration.
 const KP: f64 = 1.0;
@@ -159,25 +169,18 @@ pub async fn run(
         .clone();
     let p: Params = m.scenario.params;
     let sensing = m.scenario.sensing;
-    let my_points = road.points_on(route);
+    let my_zones: Vec<RouteZone> = road.zones_on(route).to_vec();
+    // The speed it cruises at when nothing holds it back: its arrival
+    // speed, at least the crossing speed.
+    let v_des = arrival.speed_mps.clamp(p.v_cross_mps, p.v_max_mps);
     tracing::info!(id = %me, route, seed = m.seed, "agent starting");
 
     // 1. Beacon subscriptions: the zone-centred cells are fixed for the run.
-    let sensor = Arc::new(Mutex::new(Sensor::new(
-        me.clone(),
-        m,
-        road.routes.clone(),
-    )));
+    let sensor = Arc::new(Mutex::new(Sensor::new(me.clone(), m, road.routes.clone())));
     let mut fixed_cells: BTreeSet<(i64, i64)> = BTreeSet::new();
-    for &(pi, _) in &my_points {
-        let pt = &road.points[pi];
-        let pos = road.routes[pt.routes[0]].path.pose_at(pt.at[0]).position;
-        fixed_cells.extend(cells_within(
-            pos.x,
-            pos.y,
-            sensing.horizon_m,
-            sensing.cell_m,
-        ));
+    for z in &my_zones {
+        let pt = &road.points[z.zone];
+        fixed_cells.extend(cells_within(pt.x, pt.y, sensing.horizon_m, sensing.cell_m));
     }
     let mut subs: BTreeMap<(i64, i64), Subscriber<()>> = BTreeMap::new();
     let start = path.pose_at(0.0).position;
@@ -229,10 +232,14 @@ pub async fn run(
     let mut audit = BufWriter::new(File::create(
         cfg.run_dir.join("agents").join(format!("{me}.jsonl")),
     )?);
-    let mut last_logged: Option<(Vec<VehicleId>, bool)> = None;
-    let mut committed_logged = false;
+    // Per zone: the last order logged and whether this vehicle was
+    // committed in it; the zones where its commit was logged.
+    let mut last_logged: BTreeMap<usize, (Vec<VehicleId>, bool)> = BTreeMap::new();
+    let mut committed_logged: BTreeSet<usize> = BTreeSet::new();
     let mut faults_out = BufWriter::new(File::create(
-        cfg.run_dir.join("agents").join(format!("{me}.faults.jsonl")),
+        cfg.run_dir
+            .join("agents")
+            .join(format!("{me}.faults.jsonl")),
     )?);
     let mut shield_ticks: u64 = 0;
     let mut own_last: Option<Beacon> = None;
@@ -285,94 +292,169 @@ pub async fn run(
             }))
             .collect();
         let have_self = own_last.as_ref().is_some_and(|b| b.k + 1 == k);
-        // 2. decide at the next conflict point not yet left
-        let next_point = my_points
+        // 2. decide at the next zone not yet left, and at every zone
+        // chained to it (zones it cannot wait between): its plan must
+        // satisfy each one's order
+        let next = my_zones
             .iter()
-            .find(|(_, d)| odom.s - p.length_m < d + p.zone_half_m);
-        let decision: Option<Decision> = match (next_point, have_self) {
-            (Some(&(pi, _)), true) => decide(
-                &me,
-                (k - 1) as f64 * dt,
-                &snapshot,
-                &road.points[pi],
-                sensing.horizon_m,
-                &p,
-                m.policy,
-            ),
-            _ => None,
+            .position(|z| odom.s - p.length_m < z.member.exit);
+        let chain: &[RouteZone] = match next {
+            Some(i) => {
+                let j = (i + 1..my_zones.len())
+                    .find(|&j| !my_zones[j].chained)
+                    .unwrap_or(my_zones.len());
+                &my_zones[i..j.min(i + MAX_CHAIN)]
+            }
+            None => &[],
         };
-        if let (Some(d), Some(own)) = (&decision, &own_last) {
-            let t0 = (k - 1) as f64 * dt;
-            // Keep the current plan while the order is unchanged, the new
+        let t0 = (k - 1) as f64 * dt;
+        let decisions: Vec<(RouteZone, Decision)> = if have_self {
+            chain
+                .iter()
+                .enumerate()
+                .filter_map(|(i, z)| {
+                    decide_at(
+                        &me,
+                        t0,
+                        &snapshot,
+                        &road.points[z.zone],
+                        sensing.horizon_m,
+                        &p,
+                        m.policy,
+                        i == 0,
+                    )
+                    .map(|d| (*z, d))
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        // The head's plan, delayed if a later zone of the chain requires it:
+        // entering zone j at t_req_j needs the head entered no earlier than
+        // t_req_j − (distance between the entries)/v_max.
+        let head = chain.first().and_then(|h| {
+            let (hz, hd) = decisions.first().filter(|(z, _)| z.zone == h.zone)?;
+            let own = own_last.as_ref()?;
+            let need = decisions
+                .iter()
+                .map(|(z, d)| d.t_req - (z.member.entry - hz.member.entry).max(0.0) / p.v_max_mps)
+                .fold(hd.t_req, f64::max);
+            let zone_p = Params {
+                zone_half_m: road.points[hz.zone].half_m,
+                ..p
+            };
+            let ap = Approach {
+                entry_m: hz.member.entry - own.s,
+                speed_mps: own.v.clamp(0.0, p.v_max_mps),
+            };
+            let plan = if need <= hd.plan.t_in + 1e-9 {
+                hd.plan
+            } else {
+                planner::plan(&ap, need, None, &zone_p)?
+            };
+            let delayed = plan.t_in > planner::free_entry(&ap, &zone_p).t_in + 0.05;
+            Some((plan, need, delayed))
+        });
+        let orders: Vec<(usize, Vec<VehicleId>)> = decisions
+            .iter()
+            .map(|(z, d)| (z.zone, d.order.clone()))
+            .collect();
+        if let (Some((hplan, need, _)), Some(own)) = (&head, &own_last) {
+            // Keep the current plan while the orders are unchanged, the new
             // plan would only enter later, and the current one still enters
-            // no earlier than the order requires. Re-planning every tick
+            // no earlier than the orders require. Re-planning every tick
             // from rest would restart the energy-optimal start (zero initial
             // acceleration) forever and never move. Others predict our exit
             // from the new, later plan, so keeping the earlier one is safe
             // for those behind us; it still respects those ahead.
             let keep = plan.as_ref().is_some_and(|old| {
-                old.order == d.order
-                    && d.plan.t_in + t0 >= old.t_in_abs - 1e-9
-                    && old.t_in_abs >= d.t_req + t0 - 1e-9
+                old.orders == orders
+                    && hplan.t_in + t0 >= old.t_in_abs - 1e-9
+                    && old.t_in_abs >= need + t0 - 1e-9
             });
             if !keep {
                 plan = Some(Tracked {
                     s0: own.s,
                     t0,
-                    t_in_abs: d.plan.t_in + t0,
-                    trajectory: d.plan.trajectory(),
-                    order: d.order.clone(),
+                    t_in_abs: hplan.t_in + t0,
+                    trajectory: hplan.trajectory(),
+                    orders: orders.clone(),
                 });
             }
+        }
+        for (z, d) in &decisions {
             let key = (d.order.clone(), d.me_committed);
-            if last_logged.as_ref() != Some(&key) || (d.me_committed && !committed_logged) {
+            let first_commit = d.me_committed && !committed_logged.contains(&z.zone);
+            if last_logged.get(&z.zone) != Some(&key) || first_commit {
                 writeln!(
                     audit,
                     "{}",
                     json!({
-                        "k": k, "t": t, "snapshot_k": k - 1,
+                        "k": k, "t": t, "snapshot_k": k - 1, "point": z.zone,
                         "coupled": d.coupled, "order": d.order, "committed_prefix": d.committed,
                         "cost": d.cost, "runner_up_cost": d.runner_up_cost,
-                        "me_committed": d.me_committed, "overdue": d.overdue, "commit": d.me_committed && !committed_logged,
+                        "me_committed": d.me_committed, "overdue": d.overdue, "commit": first_commit,
                         "t_in": d.plan.t_in + t0, "t_out": d.plan.t_out + t0,
                     })
                 )?;
-                committed_logged |= d.me_committed;
-                last_logged = Some(key);
+                if first_commit {
+                    committed_logged.insert(z.zone);
+                }
+                last_logged.insert(z.zone, key);
             }
         }
         // 3. command: track the plan, within the guards
-        let mut u = match (&plan, next_point) {
-            (Some(tr), Some(_)) => {
+        // Back to its own pace after a zone: the model's free approach
+        // keeps whatever speed the vehicle left the last zone with (it has
+        // no hurry term), which on a long road would crawl on at the
+        // crossing speed. So once past a zone, and while no order delays
+        // it and it is not inside the next, it accelerates gently back
+        // towards its arrival speed (at least v_c).
+        let recover = ((v_des - odom.v) * RECOVER_GAIN).clamp(0.0, RECOVER_ACCEL);
+        let past_one = next.map_or(!my_zones.is_empty(), |i| i > 0);
+        let mut u = match (&plan, chain.first()) {
+            (Some(tr), Some(h)) => {
                 let want = tr.trajectory.at(t - tr.t0);
-                want.a + KP * (tr.s0 + want.s - odom.s) + KV * (want.v - odom.v)
+                let track = want.a + KP * (tr.s0 + want.s - odom.s) + KV * (want.v - odom.v);
+                let free = head.as_ref().is_some_and(|(_, _, delayed)| !delayed);
+                if past_one && free && odom.s < h.member.entry {
+                    track.max(recover)
+                } else {
+                    track
+                }
             }
-            // past every conflict point: cruise
-            (_, None) => 0.0,
+            // past every conflict zone
+            (_, None) => recover,
             // no plan yet (first tick): hold speed
             (None, Some(_)) => 0.0,
         };
-        if let Some(&(pi, d)) = next_point {
-            let x = d - p.zone_half_m - odom.s;
-            if decision.is_none() && have_self {
+        if let Some(h) = chain.first() {
+            let x = h.member.line.min(h.member.entry) - odom.s;
+            if head.is_none() && have_self {
                 // no feasible order: stop before the zone if we still can
                 if x > 0.0 && odom.v * odom.v / (2.0 * p.b_max_mps2) < x {
                     u = u.min(-(odom.v * odom.v) / (2.0 * x.max(0.1)));
                 }
             }
-            // the shield: give up the last chance to stop only when every
-            // vehicle on the other road is proven out or proven stoppable
-            let pt = &road.points[pi];
-            let lag = match m.mode {
-                ClockMode::Lockstep => 1,
-                ClockMode::Realtime => REALTIME_LAG_TICKS,
-            };
+        }
+        // the shield, at every zone still ahead: give up the last chance to
+        // stop before its line only when every vehicle of another class
+        // there is proven out or proven stoppable
+        let lag = match m.mode {
+            ClockMode::Lockstep => 1,
+            ClockMode::Realtime => REALTIME_LAG_TICKS,
+        };
+        let mut held_back = false;
+        for z in next.map_or(&[][..], |i| &my_zones[i..]) {
+            let pt = &road.points[z.zone];
             let others: Vec<Seen> = known
                 .iter()
-                .filter(|kn| kn.beacon.route as usize != route)
+                .filter(|kn| kn.beacon.id != me)
                 .filter_map(|kn| {
-                    Some(Seen {
-                        point_m: pt.at_on(kn.beacon.route as usize)?,
+                    let om = pt.member(kn.beacon.route as usize)?;
+                    (om.class != z.member.class).then(|| Seen {
+                        line_m: om.line,
+                        exit_m: om.exit,
                         s: kn.beacon.s,
                         v: kn.beacon.v,
                         ticks: (k + lag).saturating_sub(kn.beacon.k),
@@ -380,13 +462,15 @@ pub async fn run(
                 })
                 .collect();
             if !shield::may_commit(&others, blind, &p) {
+                let x = z.member.line - odom.s;
                 if let Some(held) = shield::hold_back(x, odom.v, u, &p) {
-                    if held < u - 1e-12 {
-                        shield_ticks += 1;
-                    }
+                    held_back |= held < u - 1e-12;
                     u = held;
                 }
             }
+        }
+        if held_back {
+            shield_ticks += 1;
         }
         u = u.min(follow_guard(&odom, u, &p));
         let u = u.clamp(-p.b_max_mps2, p.a_max_mps2);

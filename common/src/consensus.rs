@@ -59,22 +59,91 @@ pub struct Observed {
     pub hazard: bool,
 }
 
-/// A conflict point between two routes.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+/// A conflict zone: one place where two or more routes cross or join, as
+/// every process derives it from the geometry ([`crate::run::RunRoad`]).
+///
+/// Each route through the point is a [`Member`] with its own stretch of
+/// protected road: a vehicle on it occupies the zone while its front is past
+/// [`Member::entry`] and its rear is not yet past [`Member::exit`]. Members
+/// whose paths coincide just before the point are one *class*: one file,
+/// car-following, never in conflict with each other here (two routes of one
+/// entry lane before their split, the circulating routes at a roundabout's
+/// entry, the lanes that already merged upstream of a lane drop).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ConflictPoint {
-    /// The two routes.
-    pub routes: [usize; 2],
-    /// Route distance (m) of the point along each.
-    pub at: [f64; 2],
+    /// The point (m), for subscriptions and reports.
+    pub x: f64,
+    /// The point (m).
+    pub y: f64,
+    /// Whether paths join here (a merge) rather than only cross.
+    pub merge: bool,
+    /// The routes through the point, ascending by route index.
+    pub members: Vec<Member>,
+    /// Half-width (m) of the zone as the solver sees it: the largest
+    /// `(entry-to-exit length)/2` over the members. Every member's entry is
+    /// kept exact and its occupancy is taken as `2·half_m + L`, which is no
+    /// shorter than its real one.
+    pub half_m: f64,
+}
+
+/// One route through a [`ConflictPoint`].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Member {
+    /// Route index.
+    pub route: usize,
+    /// Route distance (m) of the point.
+    pub at: f64,
+    /// The member's class at the point: members of one class share the
+    /// path into it (one file).
+    pub class: usize,
+    /// Route distance (m) at which the front enters the zone.
+    pub entry: f64,
+    /// Route distance (m) the rear must pass to have left the zone.
+    pub exit: f64,
+    /// Route distance (m) of the stop line: the entry of the first zone of
+    /// the chain this zone belongs to on this route. Zones a vehicle cannot
+    /// wait between (too little room to stop with its rear out of the one
+    /// and its front before the other) form a chain, and a vehicle that may
+    /// not enter one of them must wait before the first.
+    pub line: f64,
+    /// The last point upstream on this route where the route joins another
+    /// path (a merge), if any: a vehicle whose front is not past it is on a
+    /// branch, not yet in this member's file, and is no candidate here.
+    pub from: Option<f64>,
 }
 
 impl ConflictPoint {
+    /// The member on `route`, if the point is on it.
+    pub fn member(&self, route: usize) -> Option<&Member> {
+        self.members.iter().find(|m| m.route == route)
+    }
+
     /// The point's route distance on `route`, if the point is on it.
     pub fn at_on(&self, route: usize) -> Option<f64> {
-        self.routes
-            .iter()
-            .position(|&r| r == route)
-            .map(|i| self.at[i])
+        self.member(route).map(|m| m.at)
+    }
+
+    /// A two-route point with the default zone half-width `z` about the
+    /// point on both routes, as the paper's cross has it.
+    pub fn pair(routes: [usize; 2], at: [f64; 2], z: f64) -> Self {
+        let members = (0..2)
+            .map(|k| Member {
+                route: routes[k],
+                at: at[k],
+                class: k,
+                entry: at[k] - z,
+                exit: at[k] + z,
+                line: at[k] - z,
+                from: None,
+            })
+            .collect();
+        Self {
+            x: 0.0,
+            y: 0.0,
+            merge: false,
+            members,
+            half_m: z,
+        }
     }
 }
 
@@ -110,9 +179,11 @@ pub fn is_committed(x: f64, v: f64, p: &Params) -> bool {
 }
 
 /// Decides the order at `point` for vehicle `me`, from `observed` (which
-/// must include `me`) stamped at time `t` (s). `None` when `me` is not a candidate at the point
-/// (not on its routes, already out, or beyond the horizon) or when no
-/// feasible order exists (the caller's shield then stops the vehicle).
+/// must include `me`) stamped at time `t` (s). `None` when `me` is not a
+/// candidate at the point (not on its routes, already out, beyond the
+/// horizon, or still on a branch that joins the point's file upstream) or
+/// when no feasible order exists (the caller's shield then stops the
+/// vehicle). Computes the runner-up order too; see [`decide_at`].
 pub fn decide(
     me: &VehicleId,
     t: f64,
@@ -122,48 +193,93 @@ pub fn decide(
     params: &Params,
     policy: Policy,
 ) -> Option<Decision> {
-    let rear_out = params.zone_half_m + params.length_m;
+    decide_at(me, t, observed, point, horizon_m, params, policy, true)
+}
+
+/// [`decide`], computing the runner-up order only if `runner_up` (it costs
+/// one more constrained solve per coupled vehicle and only feeds the audit).
+#[allow(clippy::too_many_arguments)]
+pub fn decide_at(
+    me: &VehicleId,
+    t: f64,
+    observed: &[Observed],
+    point: &ConflictPoint,
+    horizon_m: f64,
+    params: &Params,
+    policy: Policy,
+    runner_up_wanted: bool,
+) -> Option<Decision> {
+    // The solver sees one zone of half-width `half_m` for everyone; each
+    // candidate's distance is set so that its entry is its member's own.
+    let zone = Params {
+        zone_half_m: point.half_m,
+        ..*params
+    };
+    let half = point.half_m;
     // A disabled vehicle that has not entered the zone will not take its
-    // turn, and neither will anything queued behind it on its route: leave
+    // turn, and neither will anything queued behind it in its file: leave
     // them out of the order (the shield still watches them).
     let stuck_behind: Vec<(usize, f64)> = observed
         .iter()
         .filter(|o| o.hazard)
         .filter_map(|o| {
-            let d = point.at_on(o.route)?;
-            (o.s < d - params.zone_half_m).then_some((o.route, o.s))
+            let m = point.member(o.route)?;
+            (o.s < m.entry).then_some((m.class, m.entry - o.s))
         })
         .collect();
-    let mut cands: Vec<Candidate> = observed
+    // (candidate, its stop line's distance before its entry)
+    let mut cands: Vec<(Candidate, f64)> = observed
         .iter()
-        .filter(|o| !stuck_behind.iter().any(|&(r, s)| o.route == r && o.s <= s))
         .filter_map(|o| {
-            let d = point.at_on(o.route)? - o.s;
-            (d > -rear_out + 1e-6 && d <= horizon_m).then(|| Candidate {
-                id: o.id.clone(),
-                lane: point.routes.iter().position(|&r| r == o.route).unwrap_or(0),
-                distance_m: d,
-                speed_mps: o.v.clamp(0.0, params.v_max_mps),
-                xi: params.xi,
+            let m = point.member(o.route)?;
+            let to_entry = m.entry - o.s;
+            let stuck = stuck_behind
+                .iter()
+                .any(|&(class, x)| class == m.class && to_entry >= x);
+            let on_file = m.from.is_none_or(|f| o.s >= f);
+            let inside = o.s - params.length_m < m.exit - 1e-6;
+            (!stuck && on_file && inside && m.at - o.s <= horizon_m).then(|| {
+                (
+                    Candidate {
+                        id: o.id.clone(),
+                        lane: m.class,
+                        distance_m: to_entry + half,
+                        speed_mps: o.v.clamp(0.0, params.v_max_mps),
+                        xi: params.xi,
+                    },
+                    m.entry - m.line,
+                )
             })
         })
         .collect();
-    cands.sort_by(|a, b| {
+    cands.sort_by(|(a, _), (b, _)| {
         a.distance_m
             .total_cmp(&b.distance_m)
             .then_with(|| a.id.cmp(&b.id))
     });
     cands.truncate(MAX_COUPLED);
-    if !cands.iter().any(|c| &c.id == me) {
+    if !cands.iter().any(|(c, _)| &c.id == me) {
         return None;
     }
-    let pb = Problem::new(cands, *params).ok()?;
+    let line_back: Vec<(VehicleId, f64)> = cands.iter().map(|(c, b)| (c.id.clone(), *b)).collect();
+    let pb = Problem::new(cands.into_iter().map(|(c, _)| c).collect(), zone).ok()?;
+    let params = &zone;
     let cs = pb.candidates();
     let n = cs.len();
-    // Committed vehicles, closed under "everything ahead on my lane".
+    // Committed vehicles (judged at their stop line, so that a vehicle
+    // committed to the first zone of a chain is committed to all of it),
+    // closed under "everything ahead on my lane".
     let mut committed = vec![false; n];
     for (i, c) in cs.iter().enumerate() {
-        if is_committed(c.distance_m - params.zone_half_m, c.speed_mps, params) {
+        let back = line_back
+            .iter()
+            .find(|(id, _)| *id == c.id)
+            .map_or(0.0, |(_, b)| *b);
+        if is_committed(
+            c.distance_m - params.zone_half_m - back,
+            c.speed_mps,
+            params,
+        ) {
             committed[i] = true;
             for (j, o) in cs.iter().enumerate() {
                 if o.lane == c.lane && o.distance_m < c.distance_m {
@@ -216,7 +332,11 @@ pub fn decide(
             let best = pb
                 .solve_constrained(Method::Dp, &prefix, None)
                 .or_else(|| pb.solve(Method::Dp))?;
-            let second = runner_up(&pb, &best, prefix.len());
+            let second = if runner_up_wanted {
+                runner_up(&pb, &best, prefix.len())
+            } else {
+                None
+            };
             (best, second)
         }
         Policy::Fcfs => {
@@ -243,7 +363,11 @@ pub fn decide(
                 pj.t_out + h
             }
         })
-        .chain(me_index.checked_sub(1).map(|prev| best.plans[prev].t_out + h))
+        .chain(
+            me_index
+                .checked_sub(1)
+                .map(|prev| best.plans[prev].t_out + h),
+        )
         .fold(f64::NEG_INFINITY, f64::max);
     Some(Decision {
         coupled: cs.iter().map(|c| c.id.clone()).collect(),
@@ -308,10 +432,9 @@ mod tests {
         }
     }
 
-    const POINT: ConflictPoint = ConflictPoint {
-        routes: [0, 1],
-        at: [18.25, 21.75],
-    };
+    fn point() -> ConflictPoint {
+        ConflictPoint::pair([0, 1], [18.25, 21.75], Params::default().zone_half_m)
+    }
 
     #[test]
     fn every_agent_computes_the_same_order() {
@@ -324,7 +447,17 @@ mod tests {
         let p = Params::default();
         let orders: Vec<Vec<VehicleId>> = ["a", "b", "c", "d"]
             .iter()
-            .filter_map(|me| decide(&(*me).into(), 1.0, &snap, &POINT, 60.0, &p, Policy::LeastAction))
+            .filter_map(|me| {
+                decide(
+                    &(*me).into(),
+                    1.0,
+                    &snap,
+                    &point(),
+                    60.0,
+                    &p,
+                    Policy::LeastAction,
+                )
+            })
             .map(|d| d.order)
             .collect();
         assert!(orders.len() >= 3);
@@ -336,18 +469,36 @@ mod tests {
         let p = Params::default();
         // "a" is 1.5 m from the zone at 4 m/s: it cannot stop comfortably.
         let snap = vec![obs("a", 0, 18.25 - 4.8 - 1.5, 4.0), obs("b", 1, 10.0, 0.0)];
-        let d = decide(&"b".into(), 1.0, &snap, &POINT, 60.0, &p, Policy::LeastAction).unwrap();
+        let d = decide(
+            &"b".into(),
+            1.0,
+            &snap,
+            &point(),
+            60.0,
+            &p,
+            Policy::LeastAction,
+        )
+        .unwrap();
         assert_eq!(d.committed, 1);
         assert_eq!(d.order[0].as_str(), "a");
-        let f = decide(&"b".into(), 1.0, &snap, &POINT, 60.0, &p, Policy::Fcfs).unwrap();
+        let f = decide(&"b".into(), 1.0, &snap, &point(), 60.0, &p, Policy::Fcfs).unwrap();
         assert_eq!(f.order[0].as_str(), "a");
         // a vehicle beyond the horizon or past the zone is not a candidate
-        assert!(decide(&"b".into(), 1.0, &snap, &POINT, 5.0, &p, Policy::LeastAction).is_none());
+        assert!(decide(
+            &"b".into(),
+            1.0,
+            &snap,
+            &point(),
+            5.0,
+            &p,
+            Policy::LeastAction
+        )
+        .is_none());
         assert!(decide(
             &"a".into(),
             1.0,
             &[obs("a", 0, 40.0, 3.0)],
-            &POINT,
+            &point(),
             60.0,
             &p,
             Policy::LeastAction
@@ -364,14 +515,45 @@ mod tests {
         let mut b = obs("b", 1, 21.75 - 4.8 - 12.0, 4.0);
         b.entered_at = 9.0;
         let snap = vec![a, b];
-        let early = decide(&"a".into(), 10.0, &snap, &POINT, 60.0, &p, Policy::LeastAction).unwrap();
-        assert_eq!(early.order[0].as_str(), "b", "waiting is free for a stopped car");
+        let early = decide(
+            &"a".into(),
+            10.0,
+            &snap,
+            &point(),
+            60.0,
+            &p,
+            Policy::LeastAction,
+        )
+        .unwrap();
+        assert_eq!(
+            early.order[0].as_str(),
+            "b",
+            "waiting is free for a stopped car"
+        );
         assert_eq!(early.overdue, 0);
-        let late = decide(&"a".into(), 31.0, &snap, &POINT, 60.0, &p, Policy::LeastAction).unwrap();
+        let late = decide(
+            &"a".into(),
+            31.0,
+            &snap,
+            &point(),
+            60.0,
+            &p,
+            Policy::LeastAction,
+        )
+        .unwrap();
         assert_eq!(late.order[0].as_str(), "a");
         assert_eq!(late.overdue, 1);
         // the deciding vehicle's required entry follows its predecessor's exit
-        let other = decide(&"b".into(), 31.0, &snap, &POINT, 60.0, &p, Policy::LeastAction).unwrap();
+        let other = decide(
+            &"b".into(),
+            31.0,
+            &snap,
+            &point(),
+            60.0,
+            &p,
+            Policy::LeastAction,
+        )
+        .unwrap();
         assert_eq!(other.order, late.order);
         assert!(other.t_req >= late.plan.t_out + p.headway_s - 1e-9);
     }

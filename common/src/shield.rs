@@ -5,18 +5,27 @@
 //! of the order and needs no agreement.
 //!
 //! A vehicle is **stoppable** at a conflict zone while it can still brake,
-//! at `b_max`, to rest at least [`STOP_MARGIN_M`] before the zone's entry.
-//! Braking at `b_max` keeps a stoppable vehicle stoppable, so stoppability
-//! is a state the vehicle can hold as long as it likes; once lost, it never
-//! comes back until the vehicle has left the zone (the predicate is monotone
-//! in position and speed, and speed never goes negative).
+//! at `b_max`, to rest at least [`STOP_MARGIN_M`] before the zone's *stop
+//! line*. The line is the zone's entry on the vehicle's route, or, when the
+//! zone is chained to earlier ones (too little room to wait between them,
+//! [`crate::run::PARK_ROOM_M`]), the entry of the chain's first zone: a
+//! vehicle that must not enter a later zone of a chain has to wait before
+//! the first, never inside one. Every process derives the lines from the
+//! geometry alone ([`crate::run::RunRoad`]), so each vehicle judges the
+//! others against the same lines they judge themselves by. Braking at
+//! `b_max` keeps a stoppable vehicle stoppable, so stoppability is a state
+//! the vehicle can hold as long as it likes; once lost, it never comes back
+//! until the vehicle has left the zone (the predicate is monotone in
+//! position and speed, and speed never goes negative).
 //!
-//! **The rule** ([`may_commit`]): a vehicle may make a move that leaves it
-//! unstoppable only if every vehicle on another route through the zone is
-//! either *proven out* (its rear was seen past the zone) or *proven
-//! stoppable at that same moment* — still stoppable after accelerating at
-//! `a_max` for every tick since its last beacon was stamped, however old
-//! that beacon is.
+//! **The rule** ([`may_commit`]), applied at every zone still ahead on the
+//! route, not only the next: a vehicle may make a move that leaves it
+//! unstoppable at a zone only if every vehicle of another class there
+//! (another file into the point; vehicles of one's own file are kept apart
+//! by car-following) is either *proven out* (its rear was seen past its
+//! exit) or *proven stoppable at that same moment* — still stoppable after
+//! accelerating at `a_max` for every tick since its last beacon was
+//! stamped, however old that beacon is.
 //!
 //! Why this keeps two conflicting vehicles out of the zone at the same time:
 //! suppose `i` becomes unstoppable at tick `k + 1`. Then `i` proved `j`
@@ -27,7 +36,19 @@
 //! duplicated beacon only makes the proofs harder: it costs time. A vehicle
 //! that hears nothing at all (not even its own beacon echoed back) is
 //! *blind* and does not commit either, which is what keeps a partitioned
-//! vehicle — invisible to the others — out of the zone.
+//! vehicle — invisible to the others — out of the zone. The argument is per
+//! zone; holding a vehicle stoppable at several zones at once is the least
+//! of the accelerations each one allows, and each hold keeps its own zone's
+//! invariant.
+//!
+//! Where a held vehicle stops: before the stop line, so outside every
+//! zone, since zones it could not stop between are one chain. After a zone
+//! it has crossed, the next one's line is at least
+//! [`crate::run::PARK_ROOM_M`] past the point where its rear leaves, so
+//! resting [`STANDOFF_M`] before that line leaves the zone behind clear.
+//! (Car-following can still stop a vehicle inside a zone, behind a vehicle
+//! that stopped ahead of it on its path: that costs the others time, since
+//! a vehicle inside a zone is neither out nor stoppable, never separation.)
 //!
 //! What the shield does not cover: a vehicle nobody has ever heard (every
 //! one of its beacons lost since it appeared). Vehicles appear at the arm
@@ -81,8 +102,12 @@ pub fn fastest(s: f64, v: f64, ticks: u64, p: &Params) -> (f64, f64) {
 /// Another vehicle at the zone, as last heard.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Seen {
-    /// The zone's point on its route (m of route distance).
-    pub point_m: f64,
+    /// Its stop line for the zone (m of route distance on its route): the
+    /// entry of the first zone of the chain this one belongs to there
+    /// ([`crate::consensus::Member::line`]).
+    pub line_m: f64,
+    /// Where its rear has left the zone (m of route distance on its route).
+    pub exit_m: f64,
     /// Its front's route distance (m) when its last beacon was stamped.
     pub s: f64,
     /// Its speed then (m/s).
@@ -94,13 +119,13 @@ pub struct Seen {
 impl Seen {
     /// Its rear was past the zone: it will never occupy it again.
     pub fn out(&self, p: &Params) -> bool {
-        self.s - p.length_m >= self.point_m + p.zone_half_m
+        self.s - p.length_m >= self.exit_m
     }
 
     /// However it drove since, it is still stoppable at the judged moment.
     pub fn proven_stoppable(&self, p: &Params) -> bool {
         let (s, v) = fastest(self.s, self.v, self.ticks, p);
-        stoppable(self.point_m - p.zone_half_m - s, v, p)
+        stoppable(self.line_m - s, v, p)
     }
 }
 
@@ -159,7 +184,13 @@ mod tests {
         assert!(v < 1e-6, "{v}");
         assert!(x > STANDOFF_M - 0.01 && x < STANDOFF_M + 0.05, "{x}");
         // and there, fresh beacons prove it stoppable
-        let seen = Seen { point_m: x + p.zone_half_m, s: 0.0, v, ticks: 2 };
+        let seen = Seen {
+            line_m: x,
+            exit_m: x + 2.0 * p.zone_half_m,
+            s: 0.0,
+            v,
+            ticks: 2,
+        };
         assert!(seen.proven_stoppable(&p));
     }
 
@@ -168,7 +199,8 @@ mod tests {
         let p = Params::default();
         // 1 m before the entry, at rest, beacon two ticks old
         let j = Seen {
-            point_m: 20.0,
+            line_m: 20.0 - p.zone_half_m,
+            exit_m: 20.0 + p.zone_half_m,
             s: 20.0 - p.zone_half_m - 1.0,
             v: 0.0,
             ticks: 2,
@@ -213,7 +245,7 @@ mod tests {
             us in prop::collection::vec(-6.0f64..3.5, 1..30),
         ) {
             let p = Params::default();
-            let seen = Seen { point_m: x + p.zone_half_m, s: 0.0, v, ticks: us.len() as u64 };
+            let seen = Seen { line_m: x, exit_m: x + 2.0 * p.zone_half_m, s: 0.0, v, ticks: us.len() as u64 };
             if seen.proven_stoppable(&p) {
                 let mut st = VehicleState { s: 0.0, v, a: 0.0 };
                 for &u in &us {

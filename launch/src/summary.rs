@@ -3,7 +3,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use etiquette_common::planner::{plan, Approach};
+use etiquette_common::planner::{free_entry, Approach};
 use etiquette_common::run::{Manifest, RunRoad};
 use serde::Serialize;
 use serde_json::Value;
@@ -19,22 +19,32 @@ pub struct Summary {
     pub violations: u64,
     /// Minimum footprint distance seen (m).
     pub min_separation_m: Option<f64>,
-    /// Fraction of commit decisions that agreed with every other agent's
-    /// and with the realized crossing order; `null` when none was made.
+    /// Fraction of commit decisions (one per vehicle and conflict zone)
+    /// that agreed with every other agent's at that zone and with the
+    /// realized crossing order there; `null` when none was made.
     pub order_agreement: Option<f64>,
     /// Commit decisions judged.
     pub decisions: usize,
-    /// Zone crossings per hour of simulated time.
+    /// Vehicles that left the network, per hour of simulated time.
     pub throughput_veh_h: f64,
-    /// Delay (s) at the zone exit against the vehicle's free pace from its
-    /// arrival, queueing outside the arm included.
+    /// Delay (s) at the end of the route against the vehicle's free pace
+    /// over the whole route from its arrival, queueing outside the arm
+    /// included; over the vehicles that left the network.
     pub mean_delay_s: f64,
     /// 95th percentile of the delay (s).
     pub p95_delay_s: f64,
     /// Largest delay (s).
     pub max_delay_s: f64,
-    /// Mean run length of consecutive same-approach crossings.
+    /// Mean run length of consecutive same-approach crossings (same class:
+    /// same file into the point), over all conflict zones.
     pub mean_batch_length: f64,
+    /// Per conflict zone: crossings, batches, agreement.
+    pub points: Vec<PointSummary>,
+    /// Standstills of [`etiquette_world::DEADLOCK_S`] or more (vehicles in
+    /// the network, none moving): each a `deadlock` event.
+    pub deadlocks: u64,
+    /// Longest standstill (s).
+    pub longest_standstill_s: f64,
     /// Wall-clock seconds of the run.
     pub wall_s: f64,
     /// Simulated seconds.
@@ -57,6 +67,27 @@ pub struct Summary {
     /// Anything else the launcher measured.
     #[serde(flatten)]
     pub extra: BTreeMap<String, Value>,
+}
+
+/// One conflict zone's share of the summary.
+#[derive(Debug, Clone, Serialize)]
+pub struct PointSummary {
+    /// Index of the zone (the `point` of its events and audits).
+    pub point: usize,
+    /// Where it is (m).
+    pub x: f64,
+    /// Where it is (m).
+    pub y: f64,
+    /// Whether paths join there.
+    pub merge: bool,
+    /// Vehicles that entered it.
+    pub crossings: usize,
+    /// Mean run length of consecutive crossings from the same class.
+    pub mean_batch_length: f64,
+    /// Agreement of the commit decisions made there; `null` if none.
+    pub order_agreement: Option<f64>,
+    /// Commit decisions made there.
+    pub decisions: usize,
 }
 
 fn read_jsonl(path: &Path) -> Result<Vec<Value>, String> {
@@ -132,7 +163,8 @@ pub fn merge_agent_records(run_dir: &Path) -> Result<AgentCounts, String> {
     if !faults.is_empty() {
         faults.sort_by_key(|e| e.get("k").and_then(Value::as_u64).unwrap_or(0));
         let path = run_dir.join("events.jsonl");
-        let mut text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let mut text =
+            std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
         for e in &faults {
             text.push_str(&e.to_string());
             text.push('\n');
@@ -169,8 +201,7 @@ pub fn summarize(
 
     // Realized entries per point: (t, id, route).
     let mut entries: BTreeMap<u64, Vec<(f64, String, u64)>> = BTreeMap::new();
-    let mut exits: BTreeMap<String, f64> = BTreeMap::new();
-    let mut done: std::collections::BTreeSet<String> = Default::default();
+    let mut done: BTreeMap<String, f64> = BTreeMap::new();
     for e in &events {
         match e.get("event").and_then(Value::as_str) {
             Some("enter_zone") => entries
@@ -181,31 +212,27 @@ pub fn summarize(
                     str_of(e, "id"),
                     e["route"].as_u64().unwrap_or(0),
                 )),
-            Some("exit_zone") => {
-                exits.insert(str_of(e, "id"), num(e, "t"));
-            }
             Some("done") => {
-                done.insert(str_of(e, "id"));
+                done.insert(str_of(e, "id"), num(e, "t"));
             }
             _ => {}
         }
     }
-    // Delays against the free pace.
+    // Delays against the free pace over the whole route: the time the
+    // vehicle's own energy-optimal approach (entry speed at least v_c)
+    // would take its rear past the route's end.
     let mut delays: Vec<f64> = Vec::new();
     for a in &m.demand {
-        let Some(&t_exit) = exits.get(a.id.as_str()) else {
-            continue;
-        };
-        let Some(&(_, d)) = road.points_on(a.route_index).first() else {
+        let (Some(&t_done), Some(r)) = (done.get(a.id.as_str()), road.routes.get(a.route_index))
+        else {
             continue;
         };
         let ap = Approach {
-            entry_m: d - p.zone_half_m,
-            speed_mps: a.speed_mps,
+            entry_m: r.path.length() + p.length_m,
+            speed_mps: a.speed_mps.clamp(0.0, p.v_max_mps),
         };
-        if let Some(free) = plan(&ap, f64::NEG_INFINITY, None, &p) {
-            delays.push((t_exit - (a.time_s + free.t_out)).max(0.0));
-        }
+        let free = free_entry(&ap, &p);
+        delays.push((t_done - (a.time_s + free.t_in)).max(0.0));
     }
     delays.sort_by(f64::total_cmp);
     let mean = |v: &[f64]| {
@@ -220,23 +247,35 @@ pub fn summarize(
     } else {
         delays[((delays.len() as f64 * 0.95).ceil() as usize).clamp(1, delays.len()) - 1]
     };
-    // Batches: runs of consecutive same-route crossings at each point.
+    // Batches: runs of consecutive same-class crossings at each point.
+    let class_of = |pt: u64, route: u64| {
+        road.points
+            .get(pt as usize)
+            .and_then(|z| z.member(route as usize))
+            .map_or(route as usize, |mb| mb.class)
+    };
     let (mut crossings, mut runs) = (0usize, 0usize);
-    let mut enter_t: BTreeMap<String, f64> = BTreeMap::new();
-    for list in entries.values_mut() {
+    let mut per_point: BTreeMap<u64, (usize, usize)> = BTreeMap::new();
+    let mut enter_t: BTreeMap<(String, u64), f64> = BTreeMap::new();
+    for (&pt, list) in entries.iter_mut() {
         list.sort_by(|a, b| a.0.total_cmp(&b.0).then_with(|| a.1.cmp(&b.1)));
-        let mut last: Option<u64> = None;
+        let mut last: Option<usize> = None;
+        let here = per_point.entry(pt).or_default();
         for (t, id, r) in list.iter() {
+            let c = class_of(pt, *r);
             crossings += 1;
-            if last != Some(*r) {
+            here.0 += 1;
+            if last != Some(c) {
                 runs += 1;
+                here.1 += 1;
             }
-            last = Some(*r);
-            enter_t.insert(id.clone(), *t);
+            last = Some(c);
+            enter_t.insert((id.clone(), pt), *t);
         }
     }
-    // Agreement of commit decisions.
-    let mut decisions: Vec<(String, Vec<String>)> = Vec::new();
+    // Agreement of commit decisions: each vehicle's first commit at each
+    // point.
+    let mut decisions: Vec<(String, u64, Vec<String>)> = Vec::new();
     let agents_dir = run_dir.join("agents");
     if let Ok(rd) = std::fs::read_dir(&agents_dir) {
         let mut files: Vec<_> = rd
@@ -251,54 +290,81 @@ pub fn summarize(
                 .and_then(|s| s.to_str())
                 .unwrap_or("")
                 .to_owned();
+            let mut seen = std::collections::BTreeSet::new();
             for line in read_jsonl(&f)? {
-                if line.get("commit").and_then(Value::as_bool) == Some(true) {
-                    decisions.push((me.clone(), strings(&line["order"])));
-                    break;
+                let pt = line.get("point").and_then(Value::as_u64).unwrap_or(0);
+                if line.get("commit").and_then(Value::as_bool) == Some(true) && seen.insert(pt) {
+                    decisions.push((me.clone(), pt, strings(&line["order"])));
                 }
             }
         }
     }
     let pos = |o: &[String], id: &str| o.iter().position(|x| x == id);
-    let agreeing = decisions
-        .iter()
-        .filter(|(me, order)| {
-            let Some(pm) = pos(order, me) else {
-                return false;
-            };
-            order
-                .iter()
-                .enumerate()
-                .filter(|(_, x)| *x != me)
-                .all(|(px, x)| {
-                    let before = px < pm;
-                    let realized = match (enter_t.get(x), enter_t.get(me)) {
-                        (Some(tx), Some(tm)) => (tx < tm) == before,
+    let agrees = |(me, pt, order): &(String, u64, Vec<String>)| {
+        let Some(pm) = pos(order, me) else {
+            return false;
+        };
+        order
+            .iter()
+            .enumerate()
+            .filter(|(_, x)| *x != me)
+            .all(|(px, x)| {
+                let before = px < pm;
+                let realized = match (
+                    enter_t.get(&(x.clone(), *pt)),
+                    enter_t.get(&(me.clone(), *pt)),
+                ) {
+                    (Some(tx), Some(tm)) => (tx < tm) == before,
+                    _ => true,
+                };
+                // A commit claims its owner's place relative to the
+                // others; it says nothing binding about two others.
+                let others = decisions
+                    .iter()
+                    .filter(|(owner, p2, _)| owner == x && p2 == pt)
+                    .all(|(_, _, o2)| match (pos(o2, x), pos(o2, me)) {
+                        (Some(a), Some(b)) => (a < b) == before,
                         _ => true,
-                    };
-                    // A commit claims its owner's place relative to the
-                    // others; it says nothing binding about two others.
-                    let others = decisions
-                        .iter()
-                        .filter(|(owner, _)| owner == x)
-                        .all(|(_, o2)| match (pos(o2, x), pos(o2, me)) {
-                            (Some(a), Some(b)) => (a < b) == before,
-                            _ => true,
-                        });
-                    realized && others
-                })
+                    });
+                realized && others
+            })
+    };
+    let verdicts: Vec<(u64, bool)> = decisions.iter().map(|d| (d.1, agrees(d))).collect();
+    let agreeing = verdicts.iter().filter(|v| v.1).count();
+    let points: Vec<PointSummary> = road
+        .points
+        .iter()
+        .enumerate()
+        .map(|(i, z)| {
+            let (n, r) = per_point.get(&(i as u64)).copied().unwrap_or((0, 0));
+            let mine: Vec<bool> = verdicts
+                .iter()
+                .filter(|v| v.0 == i as u64)
+                .map(|v| v.1)
+                .collect();
+            PointSummary {
+                point: i,
+                x: (z.x * 100.0).round() / 100.0,
+                y: (z.y * 100.0).round() / 100.0,
+                merge: z.merge,
+                crossings: n,
+                mean_batch_length: if r > 0 { n as f64 / r as f64 } else { 0.0 },
+                order_agreement: (!mine.is_empty())
+                    .then(|| mine.iter().filter(|&&a| a).count() as f64 / mine.len() as f64),
+                decisions: mine.len(),
+            }
         })
-        .count();
+        .collect();
     let sim_s = num(&world, "sim_s");
     let lost = strings(&world["lost"]);
     let blocked: Vec<String> = m
         .demand
         .iter()
-        .filter(|a| !done.contains(a.id.as_str()) && !lost.iter().any(|l| l == a.id.as_str()))
+        .filter(|a| !done.contains_key(a.id.as_str()) && !lost.iter().any(|l| l == a.id.as_str()))
         .filter(|a| {
             m.demand.iter().any(|l| {
                 lost.iter().any(|x| x == l.id.as_str())
-                    && !done.contains(l.id.as_str())
+                    && !done.contains_key(l.id.as_str())
                     && l.route_index == a.route_index
                     && l.time_s < a.time_s
             })
@@ -328,7 +394,7 @@ pub fn summarize(
         order_agreement: (!decisions.is_empty()).then(|| agreeing as f64 / decisions.len() as f64),
         decisions: decisions.len(),
         throughput_veh_h: if sim_s > 0.0 {
-            crossings as f64 / sim_s * 3600.0
+            done.len() as f64 / sim_s * 3600.0
         } else {
             0.0
         },
@@ -340,6 +406,9 @@ pub fn summarize(
         } else {
             0.0
         },
+        points,
+        deadlocks: world["deadlocks"].as_u64().unwrap_or(0),
+        longest_standstill_s: world["longest_standstill_s"].as_f64().unwrap_or(0.0),
         wall_s,
         sim_s,
         seed: m.seed,

@@ -1,18 +1,23 @@
 //! The world process: the plant and the referee.
 //!
 //! [`run`] owns the clock. Each step, in order:
-//! 1. insert the vehicles whose arrival time has come, one per route at a
-//!    time, once the entrance is clear and their agent's liveliness token is
-//!    up (a blocked entrance queues them outside the arm);
-//! 2. publish every vehicle's odometry to its agent, then the tick;
+//! 1. insert the vehicles whose arrival time has come, one per entry lane
+//!    at a time (routes that start at the same point share one queue), once
+//!    the entrance is clear and their agent's liveliness token is up (a
+//!    blocked entrance queues them outside the arm);
+//! 2. publish every vehicle's odometry to its agent — with what its range
+//!    sensor sees ahead on its path, across routes that share it ([`leads`])
+//!    — then the tick;
 //! 3. lockstep: wait for every active agent's command for this tick (an
 //!    agent whose token vanishes is *lost*: the world brakes its vehicle,
 //!    which stays an obstacle; one that stays silent past the timeout is
 //!    *unresponsive* for the tick and brakes); realtime: wait for the next
 //!    wall-clock tick and use the latest commands;
 //! 4. integrate every vehicle exactly ([`etiquette_common::dynamics::step`]);
-//! 5. record zone entries and exits, completions, and the ε-separation
-//!    check over every pair (a spatial grid, not O(N²));
+//! 5. watch for a standstill (vehicles in the network, none moving, for
+//!    [`DEADLOCK_S`]: a `deadlock` event), record zone entries and exits
+//!    (each zone with the route's own entry and exit), completions, and the
+//!    ε-separation check over every pair (a spatial grid, not O(N²));
 //! 6. write one trajectory row per vehicle.
 //!
 //! It writes `trajectories.csv`, `events.jsonl` and `world.json` into the
@@ -25,11 +30,13 @@ use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 use std::time::Duration;
 
+use etiquette_common::consensus::Member;
 use etiquette_common::dynamics::{step, VehicleState};
 use etiquette_common::keys::{cell_of, Keys};
 use etiquette_common::run::{ClockMode, Manifest, RunRoad};
 use etiquette_common::scenario::Arrival;
 use etiquette_common::separation::{check_separation, Footprint};
+use etiquette_common::shield::STOP_MARGIN_M;
 use etiquette_common::wire::{self, Beacon, Lead, Message, Odometry, Tick, LEAD_RANGE_M};
 use etiquette_common::VehicleId;
 use serde::Serialize;
@@ -72,6 +79,30 @@ pub struct WorldReport {
     pub min_separation_m: Option<f64>,
     /// Messages on the command key that did not decode, by cause.
     pub rejected_messages: BTreeMap<String, u64>,
+    /// Deadlocks: episodes in which vehicles were in the network and none
+    /// of them moved for [`DEADLOCK_S`] (each recorded as a `deadlock`
+    /// event).
+    pub deadlocks: u64,
+    /// Longest time (s) during which vehicles were in the network and none
+    /// moved.
+    pub longest_standstill_s: f64,
+}
+
+/// How long (s of simulated time) vehicles must all stand still, with at
+/// least one of them driven by its agent, before the world calls it a
+/// deadlock. 20 s: far longer than any wait the rules ask of a vehicle
+/// whose way is clear, and shorter than the max-wait rule's 30 s, which
+/// would resolve some such standstills (see the agent's documentation).
+pub const DEADLOCK_S: f64 = 20.0;
+
+/// Below this speed (m/s) a vehicle stands still.
+const STILL_MPS: f64 = 0.01;
+
+/// A standstill being watched: since when (s), and whether it was recorded.
+#[derive(Debug, Default)]
+struct Stall {
+    since: Option<f64>,
+    recorded: bool,
 }
 
 /// Why the world stopped early.
@@ -131,8 +162,9 @@ struct Vehicle {
     status: Status,
     /// Command for the current tick (lockstep) or the latest (realtime).
     cmd: Option<(u64, f64)>,
-    /// Per conflict point on the route: (point index, route distance, entered, exited).
-    zones: Vec<(usize, f64, bool, bool)>,
+    /// Per conflict zone on the route, in order of entry: (zone index, the
+    /// route's member of it, entered, exited).
+    zones: Vec<(usize, Member, bool, bool)>,
     done_sent: bool,
     /// When it entered the network (s), as its beacons say.
     arrival_s: f64,
@@ -238,13 +270,16 @@ pub async fn run(
     let mut alive: BTreeSet<VehicleId> = BTreeSet::new();
     let mut vehicles: Vec<Vehicle> = Vec::new();
     let mut index: BTreeMap<VehicleId, usize> = BTreeMap::new();
-    // Arrivals not yet inserted, per route, in time order.
-    let mut queues: Vec<VecDeque<Arrival>> = vec![VecDeque::new(); road.routes.len()];
+    // Arrivals not yet inserted, per entry lane (routes that start at the
+    // same point share one queue), in time order.
+    let lane_of = |r: usize| road.layout.lane_of(r).unwrap_or(r);
+    let mut queues: Vec<VecDeque<Arrival>> = vec![VecDeque::new(); road.layout.lanes.len()];
     for a in &m.demand {
-        if let Some(q) = queues.get_mut(a.route_index) {
+        if let Some(q) = queues.get_mut(lane_of(a.route_index)) {
             q.push_back(a.clone());
         }
     }
+    let mut stall = Stall::default();
     let cell = (p.length_m.hypot(p.width_m) + p.epsilon_m).max(m.scenario.sensing.cell_m);
     let mut shutdown = std::pin::pin!(shutdown);
     let mut ticker = tokio::time::interval(Duration::from_secs_f64(dt));
@@ -280,14 +315,15 @@ pub async fn run(
             }
         }
         // 1. insertions
-        for (r, q) in queues.iter_mut().enumerate() {
+        for (lane, q) in queues.iter_mut().enumerate() {
             while let Some(a) = q.front() {
                 if a.time_s > t + 1e-9 {
                     break;
                 }
+                let r = a.route_index;
                 let clear = vehicles
                     .iter()
-                    .filter(|v| v.route == r && v.status != Status::Done)
+                    .filter(|v| lane_of(v.route) == lane && v.status != Status::Done)
                     .map(|v| v.state.s - p.length_m)
                     .fold(f64::INFINITY, f64::min);
                 let need = p.gap_min_m + a.speed_mps * a.speed_mps / (2.0 * p.b_comf_mps2);
@@ -295,9 +331,9 @@ pub async fn run(
                     break;
                 }
                 let zones = road
-                    .points_on(r)
-                    .into_iter()
-                    .map(|(i, d)| (i, d, false, false))
+                    .zones_on(r)
+                    .iter()
+                    .map(|z| (z.zone, z.member, false, false))
                     .collect();
                 index.insert(a.id.clone(), vehicles.len());
                 vehicles.push(Vehicle {
@@ -320,7 +356,7 @@ pub async fn run(
             }
         }
         // 2. odometry, then the clock
-        let leads = leads(&vehicles, &p);
+        let leads = leads(&vehicles, &road, &p);
         for (v, lead) in vehicles.iter_mut().zip(leads) {
             if v.status == Status::Done && v.done_sent {
                 continue;
@@ -358,7 +394,12 @@ pub async fn run(
                 hazard: true,
             };
             let (cx, cy) = cell_of(pose.position.x, pose.position.y, m.scenario.sensing.cell_m);
-            publish(&session, keys.beacon(cx, cy, &v.id), &Message::Beacon(beacon)).await?;
+            publish(
+                &session,
+                keys.beacon(cx, cy, &v.id),
+                &Message::Beacon(beacon),
+            )
+            .await?;
         }
         publish(&session, keys.clock(), &Message::Tick(Tick { k, t })).await?;
         let pending_arrivals = queues.iter().any(|q| !q.is_empty());
@@ -443,13 +484,43 @@ pub async fn run(
             v.state = step(v.state, u, dt, &p);
         }
         let t1 = (k + 1) as f64 * dt;
-        // 5. zone events, completions, separation
+        // 5. standstill, zone events, completions, separation
+        let driven = vehicles.iter().any(|v| v.status == Status::Active);
+        let moving = vehicles
+            .iter()
+            .any(|v| v.status != Status::Done && v.state.v > STILL_MPS);
+        if driven && !moving {
+            let since = *stall.since.get_or_insert(t1);
+            report.longest_standstill_s = report.longest_standstill_s.max(round6(t1 - since));
+            if !stall.recorded && t1 - since >= DEADLOCK_S - 1e-9 {
+                stall.recorded = true;
+                report.deadlocks += 1;
+                let who: Vec<_> = vehicles
+                    .iter()
+                    .filter(|v| v.status != Status::Done)
+                    .map(|v| json!({"id": v.id, "route": v.route, "s": round6(v.state.s), "lost": v.status == Status::Lost}))
+                    .collect();
+                tracing::warn!(
+                    t = t1,
+                    vehicles = who.len(),
+                    "deadlock: nothing has moved for {DEADLOCK_S} s"
+                );
+                rec.event(
+                    k + 1,
+                    t1,
+                    "deadlock",
+                    json!({"since": round6(since), "vehicles": who}),
+                )?;
+            }
+        } else {
+            stall = Stall::default();
+        }
         for v in vehicles.iter_mut() {
             if v.status == Status::Done {
                 continue;
             }
             for z in v.zones.iter_mut() {
-                if !z.2 && v.state.s >= z.1 - p.zone_half_m {
+                if !z.2 && v.state.s >= z.1.entry {
                     z.2 = true;
                     rec.event(
                         k + 1,
@@ -458,7 +529,7 @@ pub async fn run(
                         json!({"id": v.id, "point": z.0, "route": v.route, "v": round6(v.state.v)}),
                     )?;
                 }
-                if z.2 && !z.3 && v.state.s - p.length_m >= z.1 + p.zone_half_m {
+                if z.2 && !z.3 && v.state.s - p.length_m >= z.1.exit {
                     z.3 = true;
                     rec.event(
                         k + 1,
@@ -544,28 +615,39 @@ pub async fn run(
     Ok(report)
 }
 
-/// What each vehicle's forward range sensor sees: the nearest vehicle still
-/// on the road ahead of it on the same route, within [`LEAD_RANGE_M`].
-fn leads(vehicles: &[Vehicle], p: &etiquette_common::Params) -> Vec<Option<Lead>> {
-    let mut by_route: BTreeMap<usize, Vec<(f64, usize)>> = BTreeMap::new();
-    for (i, v) in vehicles.iter().enumerate() {
-        if v.status != Status::Done {
-            by_route.entry(v.route).or_default().push((v.state.s, i));
-        }
-    }
+/// What each vehicle's forward range sensor sees: the nearest vehicle
+/// still on the road ahead of it on its path, within [`LEAD_RANGE_M`]. Its
+/// path is its route, and anything on another route that shares the stretch
+/// ahead: one entry lane before its split (and just after, while the two
+/// paths are still too close to be side by side), or the sub-path after a
+/// merge ([`RunRoad::gap_ahead`]). A vehicle still converging on a merge
+/// from the other branch is not ahead on the path; the merge's zone keeps
+/// the two apart until it has joined.
+fn leads(vehicles: &[Vehicle], road: &RunRoad, p: &etiquette_common::Params) -> Vec<Option<Lead>> {
+    let present: Vec<usize> = (0..vehicles.len())
+        .filter(|&i| vehicles[i].status != Status::Done)
+        .collect();
     let mut out = vec![None; vehicles.len()];
-    for list in by_route.values_mut() {
-        list.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        for w in list.windows(2) {
-            let (back, front) = (&vehicles[w[0].1], &vehicles[w[1].1]);
-            let gap = front.state.s - p.length_m - back.state.s;
-            if gap <= LEAD_RANGE_M {
-                out[w[0].1] = Some(Lead {
-                    gap_m: gap,
-                    v: front.state.v,
-                });
+    for &i in &present {
+        let me = &vehicles[i];
+        let mut best: Option<(f64, usize)> = None;
+        for &j in &present {
+            if j == i {
+                continue;
+            }
+            let o = &vehicles[j];
+            let Some(gap) = road.gap_ahead(me.route, me.state.s, o.route, o.state.s, p.length_m)
+            else {
+                continue;
+            };
+            if gap <= LEAD_RANGE_M && best.is_none_or(|(g, k)| gap < g || (gap == g && j < k)) {
+                best = Some((gap, j));
             }
         }
+        out[i] = best.map(|(gap_m, j)| Lead {
+            gap_m,
+            v: vehicles[j].state.v,
+        });
     }
     out
 }
@@ -579,9 +661,14 @@ fn lost_vehicle_accel(v: &Vehicle, p: &etiquette_common::Params) -> f64 {
     let stop = v.state.v * v.state.v / (2.0 * p.b_max_mps2);
     let keep_going = ((p.v_cross_mps - v.state.v) / p.tick_s).clamp(0.0, p.a_max_mps2);
     match v.zones.iter().find(|z| !z.3) {
-        Some(&(_, d, _, _)) => {
-            let entry = d - p.zone_half_m;
-            if v.state.s >= entry || v.state.s + stop > entry {
+        Some(&(_, m, _, _)) => {
+            // before the stop line of the zone's chain: stop if it can
+            let line = if v.state.s < m.entry {
+                m.line.min(m.entry)
+            } else {
+                m.entry
+            };
+            if v.state.s >= line || v.state.s + stop > line - STOP_MARGIN_M {
                 keep_going
             } else {
                 -p.b_max_mps2
