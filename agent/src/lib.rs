@@ -9,13 +9,36 @@
 //! On each odometry message for tick `k` it:
 //! 1. takes the snapshot of beacons stamped `k − 1` (its own included: it
 //!    decides from the state it *published*, the same one the others see);
-//! 2. decides the order at the next conflict point on its route
-//!    ([`etiquette_common::consensus::decide`]) — never sending it anywhere —
-//!    and writes the decision to `agents/<id>.jsonl` when it changes;
+//! 2. decides the order at the next conflict zone on its route that it has
+//!    not yet left, and at every zone chained to it — zones it cannot wait
+//!    between ([`etiquette_common::run::PARK_ROOM_M`])
+//!    ([`etiquette_common::consensus::decide_at`]) — never sending any of it
+//!    anywhere, and writes each zone's decision to `agents/<id>.jsonl` when
+//!    it changes. Its plan is the next zone's, entering late enough for
+//!    every chained zone's order too (a later zone's required entry, less
+//!    the distance between the entries at `v_max`); it waits, if it must,
+//!    before the chain's first zone;
 //! 3. tracks its plan with its fresh odometry, bounded by a car-following
-//!    guard on the vehicle ahead and by a stop-before-the-zone fallback when
-//!    no feasible order exists;
+//!    guard on the vehicle ahead on its path (the world's range sensor, which
+//!    sees across routes that share the road ahead), by a stop-before-the-zone
+//!    fallback when no feasible order exists, and by the shield at *every*
+//!    zone still ahead ([`etiquette_common::shield`]); once past a zone and
+//!    not delayed by the next one's order, it regains its own pace;
 //! 4. publishes its beacon for `k` on its cell's key, *then* its command.
+//!
+//! Deciding one zone (one chain) at a time does not make the orders of
+//! different zones jointly acyclic: three vehicles at three crossings of a
+//! junction can each be first at one and second at another, and then each
+//! waits for the next. Safety never depends on it (the shield holds every
+//! vehicle stoppable at every zone another may occupy), only progress. What
+//! breaks such a cycle is that no order is remembered: every tick each zone
+//! is solved afresh from the vehicles' states, and committed vehicles (which
+//! can no longer stop comfortably) are a fixed prefix, so the first one to
+//! reach its line gets through; and, as a last resort, the max-wait rule,
+//! which orders overdue vehicles at every zone by the same key (the time
+//! they entered the network) and so cannot be cyclic among them. The world
+//! reports a standstill of every vehicle for
+//! `etiquette_world::DEADLOCK_S` as a `deadlock` event.
 //!
 //! Why the snapshot of `k − 1` is complete in lockstep: every agent
 //! publishes its beacon before its command; the world starts tick `k` (sends
@@ -242,6 +265,7 @@ pub async fn run(
             .join(format!("{me}.faults.jsonl")),
     )?);
     let mut shield_ticks: u64 = 0;
+    let mut ticks: u64 = 0;
     let mut own_last: Option<Beacon> = None;
     let mut plan: Option<Tracked> = None;
     let dt = p.tick_s;
@@ -256,6 +280,7 @@ pub async fn run(
         }
         let k = odom.k;
         let t = k as f64 * dt;
+        ticks += 1;
         // 1. what was heard up to now; the snapshot of k − 1, own
         // published state included
         let (known, blind) = {
@@ -353,13 +378,16 @@ pub async fn run(
                 planner::plan(&ap, need, None, &zone_p)?
             };
             let delayed = plan.t_in > planner::free_entry(&ap, &zone_p).t_in + 0.05;
-            Some((plan, need, delayed))
+            // a later zone of the chain holds the vehicle back further than
+            // the head's own order does
+            let held_by_chain = need > hd.t_req.max(hd.plan.t_in) + 1e-6;
+            Some((plan, need, delayed, held_by_chain))
         });
         let orders: Vec<(usize, Vec<VehicleId>)> = decisions
             .iter()
             .map(|(z, d)| (z.zone, d.order.clone()))
             .collect();
-        if let (Some((hplan, need, _)), Some(own)) = (&head, &own_last) {
+        if let (Some((hplan, need, _, _)), Some(own)) = (&head, &own_last) {
             // Keep the current plan while the orders are unchanged, the new
             // plan would only enter later, and the current one still enters
             // no earlier than the orders require. Re-planning every tick
@@ -384,7 +412,12 @@ pub async fn run(
         }
         for (z, d) in &decisions {
             let key = (d.order.clone(), d.me_committed);
-            let first_commit = d.me_committed && !committed_logged.contains(&z.zone);
+            // A commit is claimed (and judged by the summary) once the
+            // vehicle is committed at the zone and no later zone of its
+            // chain still holds it back: before that, the order of a later
+            // zone can still make it wait, and the claim would not hold.
+            let held = head.as_ref().is_none_or(|h| h.3);
+            let first_commit = d.me_committed && !held && !committed_logged.contains(&z.zone);
             if last_logged.get(&z.zone) != Some(&key) || first_commit {
                 writeln!(
                     audit,
@@ -416,7 +449,7 @@ pub async fn run(
             (Some(tr), Some(h)) => {
                 let want = tr.trajectory.at(t - tr.t0);
                 let track = want.a + KP * (tr.s0 + want.s - odom.s) + KV * (want.v - odom.v);
-                let free = head.as_ref().is_some_and(|(_, _, delayed)| !delayed);
+                let free = head.as_ref().is_some_and(|h| !h.2);
                 if past_one && free && odom.s < h.member.entry {
                     track.max(recover)
                 } else {
@@ -518,15 +551,30 @@ pub async fn run(
     }
     audit.flush()?;
     faults_out.flush()?;
-    let rejected = sensor
+    let (rejected, received) = sensor
         .lock()
-        .map(|sn| sn.rejected.clone())
+        .map(|sn| (sn.rejected.clone(), sn.received))
         .unwrap_or_default();
     std::fs::write(
         cfg.run_dir.join("agents").join(format!("{me}.counts.json")),
-        json!({"rejected": rejected, "shield_ticks": shield_ticks}).to_string(),
+        json!({
+            "rejected": rejected, "shield_ticks": shield_ticks,
+            "received": received, "ticks": ticks, "peak_rss_kb": peak_rss_kb(),
+        })
+        .to_string(),
     )?;
     Ok(())
+}
+
+/// This process's peak resident memory (kB), from `/proc/self/status`
+/// (`VmHWM`); `None` where that does not exist.
+fn peak_rss_kb() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
 }
 
 /// The largest acceleration `≤ u` (m/s²) that keeps this vehicle able to

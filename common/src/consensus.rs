@@ -1,4 +1,4 @@
-//! One agent's decision at one conflict point, from a shared snapshot.
+//! One agent's decision at one conflict zone, from a shared snapshot.
 //!
 //! [`decide`] is what makes "same view, same order" work: it is a pure
 //! function of the observed states (the beacons of one tick, including the
@@ -8,17 +8,33 @@
 //! calls; a rule fed by private memory (hysteresis, how long one has waited)
 //! would make agents disagree.
 //!
-//! - **Candidates**: vehicles on either route of the point whose rear has not
-//!   left the zone, within `horizon_m` of the point, at most
-//!   [`MAX_COUPLED`] of them nearest first (so the group is a set of lane
-//!   prefixes, as the solver needs).
-//! - **Committed**: a vehicle that can no longer comfortably stop before the
-//!   zone (`v²/(2·b_comf) ≥ x`), is within [`COMMIT_WITHIN_S`] of the
-//!   entry, or is inside; and everything ahead of a committed vehicle on its
-//!   lane. Committed vehicles are a fixed prefix of the order, by expected
-//!   entry (then id), lane order kept.
-//! - **Order**: least action (the exact DP) or first-come-first-served by
-//!   free entry time, with the same planner.
+//! - **The point** is a [`ConflictPoint`]: a conflict zone where two or
+//!   more routes cross or join, each route with its own entry and exit (the
+//!   geometry sizes them) and a *class*: routes that share the path into the
+//!   point are one class, one file — the solver's lane. Two routes of one
+//!   entry lane before their split, or the circulating routes at a
+//!   roundabout's entry, are never in conflict with each other, only
+//!   car-following.
+//! - **Candidates**: vehicles on the point's routes whose rear has not left
+//!   the zone, within `horizon_m` of the point, and already in their class's
+//!   file (past the last place upstream where their route joins another
+//!   path: a vehicle still on a branch is ordered at that join first); at
+//!   most [`MAX_COUPLED`] of them, nearest first (so the group is a set of
+//!   lane prefixes, as the solver needs). Each one's distance is measured to
+//!   its own entry; the solver sees one zone of [`ConflictPoint::half_m`]
+//!   for all, which keeps every entry exact and no occupancy shorter than
+//!   it is.
+//! - **Committed**: a vehicle that can no longer comfortably stop before its
+//!   stop line (`v²/(2·b_comf) ≥ x`; the line is the zone's entry, or the
+//!   entry of the first zone of the chain the zone belongs to on its route),
+//!   is within [`COMMIT_WITHIN_S`] of it, or is inside; and everything ahead
+//!   of a committed vehicle on its lane. Committed vehicles are a fixed
+//!   prefix of the order, by expected entry (then id), lane order kept.
+//! - **Order**: least action (the exact DP) or first-come-first-served:
+//!   by the time each vehicle entered the network (`entered_at`, in every
+//!   beacon), lane order kept, with the same planner. (Ordering by the
+//!   *current* free entry time instead would let moving cars pass a queue
+//!   of stopped ones — least action in disguise, not first come.)
 
 use serde::{Deserialize, Serialize};
 
@@ -38,7 +54,7 @@ pub const COMMIT_WITHIN_S: f64 = 1.0;
 pub enum Policy {
     /// The least-action order (the model).
     LeastAction,
-    /// First come, first served by free entry time (the baseline).
+    /// First come, first served by network entry time (the baseline).
     Fcfs,
 }
 
@@ -341,7 +357,7 @@ pub fn decide_at(
         }
         Policy::Fcfs => {
             let all: Vec<usize> = (0..n).collect();
-            let rest: Vec<usize> = lane_consistent_by(&pb, &all, |i| pb.free_entry_s(i))
+            let rest: Vec<usize> = lane_consistent_by(&pb, &all, entered)
                 .into_iter()
                 .filter(|i| !prefix.contains(i))
                 .collect();
@@ -363,11 +379,6 @@ pub fn decide_at(
                 pj.t_out + h
             }
         })
-        .chain(
-            me_index
-                .checked_sub(1)
-                .map(|prev| best.plans[prev].t_out + h),
-        )
         .fold(f64::NEG_INFINITY, f64::max);
     Some(Decision {
         coupled: cs.iter().map(|c| c.id.clone()).collect(),
@@ -513,11 +524,11 @@ mod tests {
         let mut a = obs("a", 0, 18.25 - 4.8 - 6.0, 0.0);
         a.entered_at = 0.0;
         let mut b = obs("b", 1, 21.75 - 4.8 - 12.0, 4.0);
-        b.entered_at = 9.0;
+        b.entered_at = 119.0;
         let snap = vec![a, b];
         let early = decide(
             &"a".into(),
-            10.0,
+            120.0 - 1.0,
             &snap,
             &point(),
             60.0,
@@ -533,7 +544,7 @@ mod tests {
         assert_eq!(early.overdue, 0);
         let late = decide(
             &"a".into(),
-            31.0,
+            121.0,
             &snap,
             &point(),
             60.0,
@@ -546,7 +557,7 @@ mod tests {
         // the deciding vehicle's required entry follows its predecessor's exit
         let other = decide(
             &"b".into(),
-            31.0,
+            121.0,
             &snap,
             &point(),
             60.0,

@@ -2,7 +2,36 @@
 //!
 //! The launcher writes `manifest.json` into the run directory; the world and
 //! every agent read it, so all of them build the same network, the same
-//! routes and the same conflict points from the same scenario.
+//! routes and the same conflict zones from the same scenario.
+//!
+//! [`RunRoad::new`] turns the routes' pairwise conflicts
+//! ([`crate::road::find_conflicts`]) into the zones every process uses:
+//!
+//! 1. **Zones by place.** Conflicts whose points lie within
+//!    [`SAME_POINT_M`] of each other are one zone ([`ConflictPoint`]): the
+//!    three movements that join one exit lane of a four-way, everything
+//!    that enters a roundabout at one arm against everything circulating
+//!    past it, two lanes merging into a third at one point.
+//! 2. **Classes.** Routes of a zone whose paths coincide just before the
+//!    point are one class (one file): they follow each other there, they do
+//!    not conflict. That is how the same-lane case (routes of one entry
+//!    lane before their split, lanes already merged upstream) becomes
+//!    car-following.
+//! 3. **Extent.** Each route's stretch of the zone covers where the other
+//!    classes' centre lines are nearer than `width + ε +`
+//!    [`CLEARANCE_MARGIN_M`] ([`RoadLayout::extent`]), at least
+//!    `Params::zone_half_m` either side of the point, the same for all routes
+//!    of a class: a crossing at a shallow angle is longer than a right-angled
+//!    one, and a lane change's zone starts where the two lanes converge,
+//!    tens of metres before the join.
+//! 4. **Chains and stop lines.** Along a route, a zone that begins less than
+//!    [`PARK_ROOM_M`] past the point where the rear leaves the previous one
+//!    is chained to it: a vehicle cannot wait between them, so its stop line
+//!    for both is the first one's entry.
+//! 5. **Shared paths.** Per pair of routes, the stretches they share (entry
+//!    lane before the split, sub-path after a merge) and how far past each
+//!    end they are still too close to be side by side: what the world's
+//!    range sensor sees across ([`RunRoad::gap_ahead`]).
 
 use std::collections::BTreeMap;
 

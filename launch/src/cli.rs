@@ -75,6 +75,9 @@ enum Command {
         /// Wall-clock seconds to wait for an agent before declaring it unresponsive.
         #[arg(long, default_value_t = 10.0, value_parser = parse_timeout)]
         agent_timeout_s: f64,
+        /// Also write the run as an MCAP file (for Foxglove).
+        #[arg(long, value_name = "FILE")]
+        mcap: Option<PathBuf>,
     },
     /// Run a grid of beacon drop × delay settings over a range of seeds,
     /// every cell a real multi-process run; writes sweep.csv and sweep.md.
@@ -104,6 +107,15 @@ enum Command {
         /// Wall-clock seconds to wait for an agent before declaring it unresponsive.
         #[arg(long, default_value_t = 10.0, value_parser = parse_timeout)]
         agent_timeout_s: f64,
+    },
+    /// Write report.html for a run directory (sweep.html for a sweep
+    /// directory, one with sweep.csv). Exit 0 written, 2 bad input.
+    Report {
+        /// The run (or sweep) directory.
+        dir: PathBuf,
+        /// Also write the run as an MCAP file (for Foxglove).
+        #[arg(long, value_name = "FILE")]
+        mcap: Option<PathBuf>,
     },
     /// (internal) The world process of a run.
     #[command(hide = true)]
@@ -251,7 +263,7 @@ fn parse_timeout(s: &str) -> Result<f64, String> {
 /// Warnings only: a sweep's progress lines are what a person reads.
 fn init_tracing_quiet() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,zenoh=error"));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,zenoh=error,zenoh::net::routing::hat=off"));
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
@@ -261,7 +273,7 @@ fn init_tracing_quiet() {
 
 fn init_tracing() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn,zenoh::net::routing::hat=off"));
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
@@ -369,6 +381,7 @@ pub fn main_entry() -> ExitCode {
             out,
             faults,
             agent_timeout_s,
+            mcap,
         } => {
             init_tracing();
             let opts = RunOptions {
@@ -387,6 +400,7 @@ pub fn main_entry() -> ExitCode {
                 out,
                 faults: faults.overrides(),
                 agent_timeout: Duration::from_secs_f64(agent_timeout_s),
+                progress: true,
             };
             let rt = match runtime(2) {
                 Ok(rt) => rt,
@@ -417,11 +431,31 @@ pub fn main_entry() -> ExitCode {
                         s.sim_s
                     );
                     println!("run directory: {}", out.run_dir.display());
+                    // Like the report, the MCAP file is a view of the
+                    // record: failing to write it is said, the verdict stands.
+                    if let Some(path) = mcap {
+                        match crate::report::RunRecord::read(&out.run_dir)
+                            .and_then(|rec| crate::mcap_export::write_mcap(&rec, &path))
+                        {
+                            Ok(()) => println!("mcap: {}", path.display()),
+                            Err(e) => eprintln!("error: cannot write the MCAP file: {e}"),
+                        }
+                    }
                     ExitCode::from(if safe && agreed { 0 } else { 1 })
                 }
                 Err(e) => fail(e),
             }
         }
+        Command::Report { dir, mcap } => match crate::report::report_dir(&dir, mcap.as_deref()) {
+            Ok(w) => {
+                println!("report: {}", w.page.display());
+                if let Some(m) = w.mcap {
+                    println!("mcap: {}", m.display());
+                }
+                ExitCode::SUCCESS
+            }
+            Err(e) => fail(e),
+        },
         Command::Sweep {
             scenario,
             drop,

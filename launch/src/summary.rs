@@ -5,6 +5,8 @@ use std::path::Path;
 
 use etiquette_common::planner::{free_entry, Approach};
 use etiquette_common::run::{Manifest, RunRoad};
+use etiquette_common::scenario::Arrival;
+use etiquette_common::Params;
 use serde::Serialize;
 use serde_json::Value;
 
@@ -98,6 +100,68 @@ fn read_jsonl(path: &Path) -> Result<Vec<Value>, String> {
         .collect()
 }
 
+/// The time (s) a vehicle arriving at `speed_mps` takes at its free pace —
+/// its own energy-optimal approach, entry speed at least `v_c`, no order
+/// delaying it — to bring its front `x_m` (m) along its route.
+fn free_time(x_m: f64, speed_mps: f64, p: &Params) -> f64 {
+    let ap = Approach {
+        entry_m: x_m,
+        speed_mps: speed_mps.clamp(0.0, p.v_max_mps),
+    };
+    free_entry(&ap, p).t_in
+}
+
+/// Each vehicle's delay (s): its recorded zone exit time (`exits`, by id:
+/// the last zone it left) against the time its free pace from its arrival
+/// would have taken its rear out of the last zone on its route; queueing
+/// outside the arm included. Vehicles that never exited, or whose route has
+/// no conflict zone, have none. In demand order.
+pub fn free_pace_delays<'m>(
+    m: &'m Manifest,
+    road: &RunRoad,
+    exits: &BTreeMap<String, f64>,
+) -> Vec<(&'m Arrival, f64)> {
+    let p = m.scenario.params;
+    let mut delays = Vec::new();
+    for a in &m.demand {
+        let Some(&t_exit) = exits.get(a.id.as_str()) else {
+            continue;
+        };
+        let Some(last) = road
+            .zones_on(a.route_index)
+            .iter()
+            .map(|z| z.member.exit)
+            .reduce(f64::max)
+        else {
+            continue;
+        };
+        let free = free_time(last + p.length_m, a.speed_mps, &p);
+        delays.push((a, (t_exit - (a.time_s + free)).max(0.0)));
+    }
+    delays
+}
+
+/// Each vehicle's delay (s) over its whole route: the time its rear left
+/// the network (`done`, by id) against the time its free pace from its
+/// arrival would have taken, queueing outside the arm included. Vehicles
+/// that did not leave have none. In demand order.
+pub fn route_delays<'m>(
+    m: &'m Manifest,
+    road: &RunRoad,
+    done: &BTreeMap<String, f64>,
+) -> Vec<(&'m Arrival, f64)> {
+    let p = m.scenario.params;
+    m.demand
+        .iter()
+        .filter_map(|a| {
+            let t_done = done.get(a.id.as_str())?;
+            let len = road.routes.get(a.route_index)?.path.length();
+            let free = free_time(len + p.length_m, a.speed_mps, &p);
+            Some((a, (t_done - (a.time_s + free)).max(0.0)))
+        })
+        .collect()
+}
+
 /// The strings of a JSON array (none if it is not one).
 fn strings(v: &Value) -> Vec<String> {
     v.as_array()
@@ -129,6 +193,12 @@ pub struct AgentCounts {
     pub shield_ticks: u64,
     /// Faults injected, over all agents.
     pub faults: u64,
+    /// Beacon-key payloads the agents heard, over all agents.
+    pub received: u64,
+    /// Ticks the agents drove, over all agents.
+    pub agent_ticks: u64,
+    /// Each agent's peak resident memory (kB).
+    pub peak_rss_kb: Vec<u64>,
 }
 
 /// Merges the agents' fault records into `events.jsonl` (once: the merged
@@ -156,7 +226,11 @@ pub fn merge_agent_records(run_dir: &Path) -> Result<AgentCounts, String> {
                     *out.rejected.entry(cause.clone()).or_default() += n.as_u64().unwrap_or(0);
                 }
             }
-            out.shield_ticks += v.get("shield_ticks").and_then(Value::as_u64).unwrap_or(0);
+            let n = |k: &str| v.get(k).and_then(Value::as_u64);
+            out.shield_ticks += n("shield_ticks").unwrap_or(0);
+            out.received += n("received").unwrap_or(0);
+            out.agent_ticks += n("ticks").unwrap_or(0);
+            out.peak_rss_kb.extend(n("peak_rss_kb"));
         }
     }
     out.faults = faults.len() as u64;
@@ -194,7 +268,6 @@ pub fn summarize(
     .map_err(|e| format!("world.json: {e}"))?;
     let counts = merge_agent_records(run_dir)?;
     let events = read_jsonl(&run_dir.join("events.jsonl"))?;
-    let p = m.scenario.params;
     let road = RunRoad::new(&m.scenario)?;
     let str_of = |v: &Value, k: &str| v.get(k).and_then(Value::as_str).unwrap_or("").to_owned();
     let num = |v: &Value, k: &str| v.get(k).and_then(Value::as_f64).unwrap_or(f64::NAN);
@@ -218,22 +291,10 @@ pub fn summarize(
             _ => {}
         }
     }
-    // Delays against the free pace over the whole route: the time the
-    // vehicle's own energy-optimal approach (entry speed at least v_c)
-    // would take its rear past the route's end.
-    let mut delays: Vec<f64> = Vec::new();
-    for a in &m.demand {
-        let (Some(&t_done), Some(r)) = (done.get(a.id.as_str()), road.routes.get(a.route_index))
-        else {
-            continue;
-        };
-        let ap = Approach {
-            entry_m: r.path.length() + p.length_m,
-            speed_mps: a.speed_mps.clamp(0.0, p.v_max_mps),
-        };
-        let free = free_entry(&ap, &p);
-        delays.push((t_done - (a.time_s + free.t_in)).max(0.0));
-    }
+    let mut delays: Vec<f64> = route_delays(m, &road, &done)
+        .into_iter()
+        .map(|(_, d)| d)
+        .collect();
     delays.sort_by(f64::total_cmp);
     let mean = |v: &[f64]| {
         if v.is_empty() {
@@ -374,6 +435,25 @@ pub fn summarize(
     let mut extra = extra;
     extra.insert("faults_injected".into(), counts.faults.into());
     extra.insert("shield_ticks".into(), counts.shield_ticks.into());
+    if counts.agent_ticks > 0 {
+        let per_tick = counts.received as f64 / counts.agent_ticks as f64;
+        extra.insert(
+            "beacons_per_agent_tick".into(),
+            ((per_tick * 100.0).round() / 100.0).into(),
+        );
+    }
+    let mut rss = counts.peak_rss_kb.clone();
+    rss.sort_unstable();
+    if let (Some(&max), Some(&median)) = (rss.last(), rss.get(rss.len() / 2)) {
+        extra.insert(
+            "agent_peak_rss_mb_max".into(),
+            ((max as f64 / 1024.0 * 10.0).round() / 10.0).into(),
+        );
+        extra.insert(
+            "agent_peak_rss_mb_median".into(),
+            ((median as f64 / 1024.0 * 10.0).round() / 10.0).into(),
+        );
+    }
     let mut rejected: BTreeMap<String, u64> = world
         .get("rejected_messages")
         .and_then(Value::as_object)

@@ -124,6 +124,7 @@ pub async fn sweep(
                     out: Some(run_dir.clone()),
                     faults,
                     agent_timeout: opts.agent_timeout,
+                    progress: false,
                 };
                 let mut rx = stop_rx.clone();
                 let stopped = async move {
@@ -185,6 +186,9 @@ pub async fn sweep(
     let md = opts.out.join("sweep.md");
     write(&csv, &to_csv(&cells))?;
     write(&md, &to_markdown(&opts, &cells))?;
+    if let Err(e) = crate::report::write_sweep_html(&opts.out) {
+        eprintln!("error: cannot write sweep.html: {e}");
+    }
     if interrupted {
         return Err(format!(
             "interrupted after {} of {total} cells (written to {})",
