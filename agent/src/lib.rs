@@ -266,6 +266,8 @@ pub async fn run(
     )?);
     let mut shield_ticks: u64 = 0;
     let mut ticks: u64 = 0;
+    // whether the shield held the vehicle back on the last tick
+    let mut held_back = false;
     let mut own_last: Option<Beacon> = None;
     let mut plan: Option<Tracked> = None;
     let dt = p.tick_s;
@@ -477,34 +479,60 @@ pub async fn run(
             ClockMode::Lockstep => 1,
             ClockMode::Realtime => REALTIME_LAG_TICKS,
         };
-        let mut held_back = false;
+        let mut holding = false;
         for z in next.map_or(&[][..], |i| &my_zones[i..]) {
             let pt = &road.points[z.zone];
-            let others: Vec<Seen> = known
+            let others: Vec<(&VehicleId, Seen)> = known
                 .iter()
                 .filter(|kn| kn.beacon.id != me)
                 .filter_map(|kn| {
                     let om = pt.member(kn.beacon.route as usize)?;
-                    (om.class != z.member.class).then(|| Seen {
+                    let seen = Seen {
                         line_m: om.line,
                         exit_m: om.exit,
                         s: kn.beacon.s,
                         v: kn.beacon.v,
                         ticks: (k + lag).saturating_sub(kn.beacon.k),
-                    })
+                    };
+                    (om.class != z.member.class).then_some((&kn.beacon.id, seen))
                 })
                 .collect();
-            if !shield::may_commit(&others, blind, &p) {
+            let seen: Vec<Seen> = others.iter().map(|(_, s)| *s).collect();
+            if !shield::may_commit(&seen, blind, &p) {
                 let x = z.member.line - odom.s;
                 if let Some(held) = shield::hold_back(x, odom.v, u, &p) {
-                    held_back |= held < u - 1e-12;
+                    if held < u - 1e-12 {
+                        if !held_back && !holding {
+                            // what the shield did, where, and about whom
+                            let unproven: Vec<&VehicleId> = others
+                                .iter()
+                                .filter(|(_, s)| !(s.out(&p) || s.proven_stoppable(&p)))
+                                .map(|(id, _)| *id)
+                                .collect();
+                            writeln!(
+                                faults_out,
+                                "{}",
+                                json!({"k": k, "t": t, "event": "shield", "action": "hold",
+                                       "id": me, "point": z.zone, "blind": blind, "unproven": unproven})
+                            )?;
+                        }
+                        holding = true;
+                    }
                     u = held;
                 }
             }
         }
-        if held_back {
+        if holding {
             shield_ticks += 1;
         }
+        if held_back && !holding {
+            writeln!(
+                faults_out,
+                "{}",
+                json!({"k": k, "t": t, "event": "shield", "action": "release", "id": me})
+            )?;
+        }
+        held_back = holding;
         u = u.min(follow_guard(&odom, u, &p));
         let u = u.clamp(-p.b_max_mps2, p.a_max_mps2);
         // 4. beacon, then command
