@@ -59,8 +59,8 @@ use std::time::Instant;
 
 use etiquette_common::consensus::{decide_at, Decision, Observed};
 use etiquette_common::keys::{cell_of, cells_within, Keys};
-use etiquette_common::planner::{self, Approach};
-use etiquette_common::run::{ClockMode, Manifest, RouteZone, RunRoad};
+use etiquette_common::planner::{self, Approach, PlanKind};
+use etiquette_common::run::{ClockMode, Manifest, RouteZone, RunRoad, PARK_ROOM_M};
 use etiquette_common::shield::{self, Seen};
 use etiquette_common::wire::{self, Beacon, Command, Message, Odometry};
 use etiquette_common::{Params, VehicleId};
@@ -325,12 +325,26 @@ pub async fn run(
         let next = my_zones
             .iter()
             .position(|z| odom.s - p.length_m < z.member.exit);
+        // ... and at the zones after it that come too soon to wait for
+        // comfortably: less room than a comfortable stop from the speed it
+        // will cross at. Their orders delay its plan as a chain's do; its
+        // stop line stays where the geometry puts it.
+        let v_ref = odom.v.max(p.v_cross_mps);
+        let soon = PARK_ROOM_M + v_ref * v_ref / (2.0 * p.b_comf_mps2);
         let chain: &[RouteZone] = match next {
             Some(i) => {
-                let j = (i + 1..my_zones.len())
-                    .find(|&j| !my_zones[j].chained)
-                    .unwrap_or(my_zones.len());
-                &my_zones[i..j.min(i + MAX_CHAIN)]
+                let mut j = i + 1;
+                let mut exit = my_zones[i].member.exit;
+                while j < my_zones.len() && j < i + MAX_CHAIN {
+                    let z = &my_zones[j].member;
+                    let room = (z.entry - shield::STOP_MARGIN_M) - (exit + p.length_m);
+                    if !my_zones[j].chained && room >= soon {
+                        break;
+                    }
+                    exit = exit.max(z.exit);
+                    j += 1;
+                }
+                &my_zones[i..j]
             }
             None => &[],
         };
@@ -397,11 +411,16 @@ pub async fn run(
             // acceleration) forever and never move. Others predict our exit
             // from the new, later plan, so keeping the earlier one is safe
             // for those behind us; it still respects those ahead.
-            let keep = plan.as_ref().is_some_and(|old| {
-                old.orders == orders
-                    && hplan.t_in + t0 >= old.t_in_abs - 1e-9
-                    && old.t_in_abs >= need + t0 - 1e-9
-            });
+            // Inside the zone the fresh plan always wins: it holds speed or
+            // speeds up to v_c, where a kept approach plan would go on at
+            // whatever entry speed it was made with (a crawl, for one made
+            // from rest at the line).
+            let keep = hplan.kind != PlanKind::InZone
+                && plan.as_ref().is_some_and(|old| {
+                    old.orders == orders
+                        && hplan.t_in + t0 >= old.t_in_abs - 1e-9
+                        && old.t_in_abs >= need + t0 - 1e-9
+                });
             if !keep {
                 plan = Some(Tracked {
                     s0: own.s,
@@ -466,9 +485,20 @@ pub async fn run(
         if let Some(h) = chain.first() {
             let x = h.member.line.min(h.member.entry) - odom.s;
             if head.is_none() && have_self {
-                // no feasible order: stop before the zone if we still can
-                if x > 0.0 && odom.v * odom.v / (2.0 * p.b_max_mps2) < x {
-                    u = u.min(-(odom.v * odom.v) / (2.0 * x.max(0.1)));
+                // no feasible order: stop before the zone if we still can,
+                // where the shield would hold it (the standoff, or else
+                // where it can still be proven stoppable, or else the line)
+                let stop = odom.v * odom.v / (2.0 * p.b_max_mps2);
+                let back = [
+                    shield::STANDOFF_M,
+                    shield::PROVABLE_REST_M,
+                    shield::STOP_MARGIN_M,
+                ]
+                .into_iter()
+                .map(|b| x - b)
+                .find(|&xb| xb > stop);
+                if let Some(xb) = back {
+                    u = u.min(-(odom.v * odom.v) / (2.0 * xb.max(0.1)));
                 }
             }
         }

@@ -16,11 +16,12 @@
 //!   roundabout's entry, are never in conflict with each other, only
 //!   car-following.
 //! - **Candidates**: vehicles on the point's routes whose rear has not left
-//!   the zone, within `horizon_m` of the point, and already in their class's
-//!   file (past the last place upstream where their route joins another
-//!   path: a vehicle still on a branch is ordered at that join first); at
-//!   most [`MAX_COUPLED`] of them, nearest first (so the group is a set of
-//!   lane prefixes, as the solver needs). Each one's distance is measured to
+//!   the zone, within `horizon_m` of the point; at most [`MAX_COUPLED`] of
+//!   them, nearest first (so the group is a set of lane prefixes, as the
+//!   solver needs). The solver's lanes are *files* ([`ConflictPoint::file_of`]):
+//!   a class, split further while its vehicles are still on different
+//!   branches upstream (before a merge that joins them into the class's
+//!   file), since vehicles on two branches can be side by side. Each one's distance is measured to
 //!   its own entry; the solver sees one zone of [`ConflictPoint::half_m`]
 //!   for all, which keeps every entry exact and no occupancy shorter than
 //!   it is.
@@ -95,6 +96,9 @@ pub struct ConflictPoint {
     pub merge: bool,
     /// The routes through the point, ascending by route index.
     pub members: Vec<Member>,
+    /// The merges upstream of the point on its routes, nearest the start
+    /// first: where files join before they reach the point.
+    pub joins: Vec<Join>,
     /// Half-width (m) of the zone as the solver sees it: the largest
     /// `(entry-to-exit length)/2` over the members. Every member's entry is
     /// kept exact and its occupancy is taken as `2·half_m + L`, which is no
@@ -122,10 +126,21 @@ pub struct Member {
     /// and its front before the other) form a chain, and a vehicle that may
     /// not enter one of them must wait before the first.
     pub line: f64,
-    /// The last point upstream on this route where the route joins another
-    /// path (a merge), if any: a vehicle whose front is not past it is on a
-    /// branch, not yet in this member's file, and is no candidate here.
-    pub from: Option<f64>,
+}
+
+/// A merge upstream of a [`ConflictPoint`] on one of its routes: until a
+/// vehicle's front is past it, the vehicle is on a branch, not yet in its
+/// class's file at the point, and files separately there.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Join {
+    /// Route index.
+    pub route: usize,
+    /// Route distance (m) of the join point on it.
+    pub at: f64,
+    /// The join's own zone (an index of [`crate::run::RunRoad::points`]).
+    pub zone: usize,
+    /// The route's class at that zone.
+    pub class: usize,
 }
 
 impl ConflictPoint {
@@ -139,6 +154,22 @@ impl ConflictPoint {
         self.member(route).map(|m| m.at)
     }
 
+    /// The file a vehicle at `s` on `route` is in, towards the point: its
+    /// class there, and, while it is still on a branch, the first merge
+    /// ahead of it (its zone) and its class at that merge. Vehicles with the
+    /// same file are one queue; vehicles of one class on different branches
+    /// are not, and may be side by side.
+    pub fn file_of(&self, route: usize, s: f64) -> Option<(usize, Option<(usize, usize)>)> {
+        let m = self.member(route)?;
+        let branch = self
+            .joins
+            .iter()
+            .filter(|j| j.route == route && j.at > s)
+            .min_by(|a, b| a.at.total_cmp(&b.at))
+            .map(|j| (j.zone, j.class));
+        Some((m.class, branch))
+    }
+
     /// A two-route point with the default zone half-width `z` about the
     /// point on both routes, as the paper's cross has it.
     pub fn pair(routes: [usize; 2], at: [f64; 2], z: f64) -> Self {
@@ -150,7 +181,6 @@ impl ConflictPoint {
                 entry: at[k] - z,
                 exit: at[k] + z,
                 line: at[k] - z,
-                from: None,
             })
             .collect();
         Self {
@@ -158,6 +188,7 @@ impl ConflictPoint {
             y: 0.0,
             merge: false,
             members,
+            joins: Vec::new(),
             half_m: z,
         }
     }
@@ -235,30 +266,39 @@ pub fn decide_at(
     // A disabled vehicle that has not entered the zone will not take its
     // turn, and neither will anything queued behind it in its file: leave
     // them out of the order (the shield still watches them).
-    let stuck_behind: Vec<(usize, f64)> = observed
+    type File = (usize, Option<(usize, usize)>);
+    let stuck_behind: Vec<(File, f64)> = observed
         .iter()
         .filter(|o| o.hazard)
         .filter_map(|o| {
             let m = point.member(o.route)?;
-            (o.s < m.entry).then_some((m.class, m.entry - o.s))
+            let file = point.file_of(o.route, o.s)?;
+            (o.s < m.entry).then_some((file, m.entry - o.s))
         })
         .collect();
+    // The solver's lanes are the files, numbered in their order.
+    let mut files: Vec<File> = observed
+        .iter()
+        .filter_map(|o| point.file_of(o.route, o.s))
+        .collect();
+    files.sort_unstable();
+    files.dedup();
     // (candidate, its stop line's distance before its entry)
     let mut cands: Vec<(Candidate, f64)> = observed
         .iter()
         .filter_map(|o| {
             let m = point.member(o.route)?;
+            let file = point.file_of(o.route, o.s)?;
             let to_entry = m.entry - o.s;
             let stuck = stuck_behind
                 .iter()
-                .any(|&(class, x)| class == m.class && to_entry >= x);
-            let on_file = m.from.is_none_or(|f| o.s >= f);
+                .any(|&(f, x)| f == file && to_entry >= x);
             let inside = o.s - params.length_m < m.exit - 1e-6;
-            (!stuck && on_file && inside && m.at - o.s <= horizon_m).then(|| {
+            (!stuck && inside && m.at - o.s <= horizon_m).then(|| {
                 (
                     Candidate {
                         id: o.id.clone(),
-                        lane: m.class,
+                        lane: files.binary_search(&file).unwrap_or(0),
                         distance_m: to_entry + half,
                         speed_mps: o.v.clamp(0.0, params.v_max_mps),
                         xi: params.xi,

@@ -37,8 +37,8 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::consensus::{ConflictPoint, Member, Policy};
-use crate::road::{ConflictKind, RoadLayout, Route};
+use crate::consensus::{ConflictPoint, Join, Member, Policy};
+use crate::road::{ConflictKind, Point, Polyline, RoadLayout, Route, EXTENT_MAX_M};
 use crate::scenario::{Arrival, Scenario};
 use crate::shield;
 
@@ -87,13 +87,65 @@ pub fn agent_ready_lead_s(m: &Manifest) -> f64 {
     (ticks * m.scenario.params.tick_s).max(2.0)
 }
 
-/// How much more than `width + ε` (m) apart two centre lines must be for
-/// vehicles on them to be side by side: zones are sized from
-/// [`RoadLayout::extent`] at this clearance. 0.5 m covers what the
-/// centre-line distance does not see: a footprint is a rectangle tangent to
-/// its route at its centre, whose ends stand off a curve (0.17 m on a 15 m
-/// ring) and whose corners sweep further.
-pub const CLEARANCE_MARGIN_M: f64 = 0.5;
+/// Added (m) to the clearance two centre lines need for vehicles on them to
+/// be side by side, for rounding and for the sampling of the paths.
+pub const CLEARANCE_MARGIN_M: f64 = 0.1;
+
+/// How far (m) a footprint sticks out beyond `width/2` from its route's
+/// centre line where the route curves at radius `radius_m` (m): the
+/// rectangle is tangent to the curve at its centre, so its outer corners
+/// stand off the curve by `√((R + W/2)² + (L/2)²) − (R + W/2)`; 0.35 m on a
+/// 6.25 m right turn, 0.24 m on a 9.75 m left turn, 0 on a straight.
+pub fn footprint_bulge_m(radius_m: f64, length_m: f64, width_m: f64) -> f64 {
+    if !radius_m.is_finite() {
+        return 0.0;
+    }
+    let outer = radius_m + 0.5 * width_m;
+    outer.hypot(0.5 * length_m) - outer
+}
+
+/// Where each route bends: per route, its inner vertices' route distances
+/// (m) and the radius (m) the path turns at there (segment length per
+/// radian of turn).
+#[derive(Clone, Debug)]
+struct Bends(Vec<Vec<(f64, f64)>>);
+
+impl Bends {
+    fn new(routes: &[Route]) -> Self {
+        Self(
+            routes
+                .iter()
+                .map(|r| {
+                    let pts = r.path.points();
+                    let mut s = 0.0;
+                    let mut out = Vec::new();
+                    for w in pts.windows(3) {
+                        let (a, b) = (w[1] - w[0], w[2] - w[1]);
+                        s += a.norm();
+                        let turn = (a.x * b.y - a.y * b.x).atan2(a.dot(&b)).abs();
+                        if turn > 1e-9 {
+                            out.push((s, 0.5 * (a.norm() + b.norm()) / turn));
+                        }
+                    }
+                    out
+                })
+                .collect(),
+        )
+    }
+
+    /// The tightest radius (m) of `route` within `reach` (m) of route
+    /// distance `s`: infinite where it runs straight.
+    fn radius_near(&self, route: usize, s: f64, reach: f64) -> f64 {
+        self.0.get(route).map_or(f64::INFINITY, |v| {
+            let lo = v.partition_point(|&(x, _)| x < s - reach);
+            v[lo..]
+                .iter()
+                .take_while(|&&(x, _)| x <= s + reach)
+                .map(|&(_, r)| r)
+                .fold(f64::INFINITY, f64::min)
+        })
+    }
+}
 
 /// Conflict points closer than this (m) are one zone: the three movements
 /// that join one exit lane, the routes that enter a roundabout at one arm
@@ -163,11 +215,20 @@ impl RunRoad {
         let (_, routes) = scenario.build_network().map_err(|e| e.to_string())?;
         let p = &scenario.params;
         let layout = RoadLayout::new(routes.clone());
-        let clearance = p.width_m + p.epsilon_m + CLEARANCE_MARGIN_M;
-        let shared = shared_stretches(&layout, clearance);
+        // How near two centre lines may come, at route distances `sa` on
+        // `a` and `sb` on `b`, with vehicles side by side on them: width, ε,
+        // and what each footprint sticks out where its route bends.
+        let bends = Bends::new(&routes);
+        let clearance = |a: usize, sa: f64, b: usize, sb: f64| {
+            let bulge = |r: usize, s: f64| {
+                footprint_bulge_m(bends.radius_near(r, s, 0.5 * p.length_m), p.length_m, p.width_m)
+            };
+            p.width_m + p.epsilon_m + CLEARANCE_MARGIN_M + bulge(a, sa) + bulge(b, sb)
+        };
+        let shared = shared_stretches(&layout, &clearance);
+        let cs = contacts(&layout, &shared, &clearance);
 
-        // Group the pairwise conflicts by place.
-        let cs = &layout.conflicts;
+        // Group the pairwise contacts by place.
         let mut group: Vec<usize> = (0..cs.len()).collect();
         fn root(g: &mut [usize], mut i: usize) -> usize {
             while g[i] != i {
@@ -198,13 +259,10 @@ impl RunRoad {
             let (mut x, mut y) = (0.0, 0.0);
             for &ci in list {
                 let c = &cs[ci];
-                merge |= c.kind == ConflictKind::Merge;
+                merge |= c.merge;
                 x += c.point.x / list.len() as f64;
                 y += c.point.y / list.len() as f64;
-                let ext = layout
-                    .extent(ci, clearance)
-                    .unwrap_or([[c.at[0]; 2], [c.at[1]; 2]]);
-                for (k, side) in ext.iter().enumerate() {
+                for (k, side) in c.extent.iter().enumerate() {
                     let (r, at) = (c.routes[k], c.at[k]);
                     let e = by_route.entry(r).or_insert((at, 0.0, 0.0));
                     if (e.0 - at).abs() > 2.0 * SAME_POINT_M {
@@ -262,7 +320,6 @@ impl RunRoad {
                         entry: at - before,
                         exit: at + after,
                         line: at - before,
-                        from: None,
                     }
                 })
                 .collect();
@@ -275,6 +332,7 @@ impl RunRoad {
                 y,
                 merge,
                 members,
+                joins: Vec::new(),
                 half_m,
             });
         }
@@ -299,8 +357,8 @@ impl RunRoad {
             });
             let mut chain_exit = f64::NEG_INFINITY;
             let mut line = f64::NEG_INFINITY;
-            for i in 0..list.len() {
-                let m = list[i].member;
+            for (i, z) in list.iter_mut().enumerate() {
+                let m = z.member;
                 let room = (m.entry - shield::STOP_MARGIN_M) - (chain_exit + p.length_m);
                 let chained = i > 0 && room < PARK_ROOM_M;
                 if !chained {
@@ -309,21 +367,25 @@ impl RunRoad {
                 } else {
                     chain_exit = chain_exit.max(m.exit);
                 }
-                let from = list[..i]
-                    .iter()
-                    .filter(|z| points[z.zone].merge && z.member.at < m.at - SAME_POINT_M)
-                    .map(|z| z.member.at)
-                    .fold(None, |acc: Option<f64>, a| {
-                        Some(acc.map_or(a, |b| b.max(a)))
-                    });
-                list[i].chained = chained;
-                list[i].member.line = line;
-                list[i].member.from = from;
+                z.chained = chained;
+                z.member.line = line;
             }
-            for z in list.iter() {
-                if let Some(m) = points[z.zone].members.iter_mut().find(|m| m.route == r) {
+            for (i, z) in list.iter().enumerate() {
+                let joins: Vec<Join> = list[..i]
+                    .iter()
+                    .filter(|u| points[u.zone].merge && u.member.at < z.member.at - SAME_POINT_M)
+                    .map(|u| Join {
+                        route: r,
+                        at: u.member.at,
+                        zone: u.zone,
+                        class: u.member.class,
+                    })
+                    .collect();
+                let pt = &mut points[z.zone];
+                if let Some(m) = pt.members.iter_mut().find(|m| m.route == r) {
                     *m = z.member;
                 }
+                pt.joins.extend(joins);
             }
         }
 
@@ -407,22 +469,16 @@ impl RunRoad {
 /// Every stretch two routes share (entry lanes before their split, merges'
 /// shared sub-paths), both ways round, with the tail past each end where
 /// the paths are still nearer than `clearance` (m).
-fn shared_stretches(layout: &RoadLayout, clearance: f64) -> BTreeMap<(usize, usize), Vec<Stretch>> {
+fn shared_stretches(
+    layout: &RoadLayout,
+    clearance: &Clearance<'_>,
+) -> BTreeMap<(usize, usize), Vec<Stretch>> {
     let mut out: BTreeMap<(usize, usize), Vec<Stretch>> = BTreeMap::new();
     let mut add = |r: usize, q: usize, lo_r: f64, lo_q: f64, len: f64| {
         for (a, b, lo_a, lo_b) in [(r, q, lo_r, lo_q), (q, r, lo_q, lo_r)] {
             let (pa, pb) = (&layout.routes[a].path, &layout.routes[b].path);
             let hi_a = lo_a + len;
-            let hi_b = lo_b + len;
-            let window = [hi_b - 1.0, hi_b + TAIL_MAX_M + clearance];
-            let mut tail = 0.0;
-            while tail < TAIL_MAX_M && hi_a + tail + 0.25 <= pa.length() {
-                let pos = pa.pose_at(hi_a + tail + 0.25).position;
-                if pb.distance_within(pos, window) >= clearance {
-                    break;
-                }
-                tail += 0.25;
-            }
+            let tail = near_reach(pa, a, pb, b, hi_a, 1.0, TAIL_MAX_M, clearance) - hi_a;
             out.entry((a, b)).or_default().push(Stretch {
                 lo: lo_a,
                 hi: hi_a,
@@ -439,5 +495,180 @@ fn shared_stretches(layout: &RoadLayout, clearance: f64) -> BTreeMap<(usize, usi
             add(c.routes[0], c.routes[1], c.at[0], c.at[1], c.shared_m);
         }
     }
+    out
+}
+
+/// Two routes meeting: a conflict of [`crate::road::find_conflicts`] (a
+/// crossing or a merge) or a near miss (the centre lines pass nearer than
+/// the pair's clearance without meeting), with the stretch of each route
+/// about the point along which the other is that near.
+#[derive(Clone, Copy, Debug)]
+struct Contact {
+    routes: [usize; 2],
+    at: [f64; 2],
+    point: Point,
+    merge: bool,
+    /// Per route, `[from, to]` in route distance (m).
+    extent: [[f64; 2]; 2],
+}
+
+/// How near (m) the centre lines of two routes may come at given route
+/// distances on each: `(a, s_a, b, s_b)`.
+type Clearance<'a> = dyn Fn(usize, f64, usize, f64) -> f64 + 'a;
+
+/// Sampling step (m) of the search for near misses.
+const NEAR_STEP_M: f64 = 0.25;
+
+/// The route distance (m) of the point of `path` nearest `p`, and the
+/// distance (m) to it.
+fn project(path: &Polyline, p: Point) -> (f64, f64) {
+    let mut best = (0.0, f64::INFINITY);
+    let mut s0 = 0.0;
+    for w in path.points().windows(2) {
+        let d = w[1] - w[0];
+        let len = d.norm();
+        let t = ((p - w[0]).dot(&d) / (len * len)).clamp(0.0, 1.0);
+        let dist = (w[0] + d * t - p).norm();
+        if dist < best.1 {
+            best = (s0 + t * len, dist);
+        }
+        s0 += len;
+    }
+    best
+}
+
+/// How far along `pa` (route `a`) from `from`, in direction `dir` (±1) and
+/// at most `limit` (m), `pb` (route `b`) stays nearer than the clearance:
+/// the route distance (m) of the last near sample, marching in
+/// [`NEAR_STEP_M`] steps and across gaps of up to [`NEAR_GAP_M`] (where the
+/// clearance steps up as a footprint's bulge comes in).
+#[allow(clippy::too_many_arguments)]
+fn near_reach(
+    pa: &Polyline,
+    a: usize,
+    pb: &Polyline,
+    b: usize,
+    from: f64,
+    dir: f64,
+    limit: f64,
+    clearance: &Clearance<'_>,
+) -> f64 {
+    let mut last = from;
+    let mut x = from;
+    loop {
+        x += dir * NEAR_STEP_M;
+        if (x - from).abs() > limit || !(0.0..=pa.length()).contains(&x) || (x - last).abs() > NEAR_GAP_M {
+            return last;
+        }
+        let (sb, d) = project(pb, pa.pose_at(x).position);
+        if d < clearance(a, x, b, sb) {
+            last = x;
+        }
+    }
+}
+
+/// Largest gap (m) [`near_reach`] steps across.
+const NEAR_GAP_M: f64 = 2.0;
+
+/// Every pair of routes' contacts: their conflicts, each with its extent at
+/// the pair's clearance (as [`RoadLayout::extent`] measures it, with the
+/// clearance taken where each footprint is), and their near misses:
+/// stretches where the centre lines are nearer than the clearance that no
+/// conflict's extent and no shared sub-path (with its tail) covers — the
+/// opposing left turns of a four-way pass 3.1 m apart, close enough for
+/// their footprints to come within ε on the curve.
+fn contacts(
+    layout: &RoadLayout,
+    shared: &BTreeMap<(usize, usize), Vec<Stretch>>,
+    clearance: &Clearance<'_>,
+) -> Vec<Contact> {
+    let mut out: Vec<Contact> = layout
+        .conflicts
+        .iter()
+        .map(|c| Contact {
+            routes: c.routes,
+            at: c.at,
+            point: c.point,
+            merge: c.kind == ConflictKind::Merge,
+            extent: [0, 1].map(|k| {
+                let (a, b) = (c.routes[k], c.routes[1 - k]);
+                let (pa, pb) = (&layout.routes[a].path, &layout.routes[b].path);
+                let reach =
+                    |dir: f64| near_reach(pa, a, pb, b, c.at[k], dir, EXTENT_MAX_M, clearance);
+                let to = match c.kind {
+                    ConflictKind::Crossing => reach(1.0),
+                    // after the join the two are one path: car-following
+                    ConflictKind::Merge => c.at[k],
+                };
+                [reach(-1.0), to]
+            }),
+        })
+        .collect();
+    let n = layout.routes.len();
+    let mut found = Vec::new();
+    for r in 0..n {
+        // Routes of one entry lane are one file until they part, and the
+        // range sensor keeps the follower behind until the paths are apart
+        // (the split's tail): never a conflict.
+        for q in (r + 1..n).filter(|&q| layout.split(r, q).is_none()) {
+            let (pr, pq) = (&layout.routes[r].path, &layout.routes[q].path);
+            // stretches of `r` (or of `q`) already accounted for
+            let covered = |route: usize, other: usize, s: f64| {
+                out.iter().any(|c| {
+                    c.routes == [r, q] && {
+                        let k = usize::from(route == q);
+                        s >= c.extent[k][0] - NEAR_STEP_M && s <= c.extent[k][1] + NEAR_STEP_M
+                    }
+                }) || shared.get(&(route, other)).is_some_and(|v| {
+                    v.iter().any(|st| s >= st.lo - NEAR_STEP_M && s <= st.hi + st.tail + NEAR_STEP_M)
+                })
+            };
+            let mut runs: Vec<(f64, f64, f64, f64)> = Vec::new(); // from, to, closest s, its distance
+            let mut s = 0.0;
+            while s <= pr.length() {
+                let (sq, d) = project(pq, pr.pose_at(s).position);
+                if d < clearance(r, s, q, sq) && !covered(r, q, s) {
+                    match runs.last_mut() {
+                        Some(run) if s - run.1 <= NEAR_STEP_M + 1e-9 => {
+                            run.1 = s;
+                            if d < run.3 {
+                                run.2 = s;
+                                run.3 = d;
+                            }
+                        }
+                        _ => runs.push((s, s, s, d)),
+                    }
+                }
+                s += NEAR_STEP_M;
+            }
+            for (from, to, closest, _) in runs {
+                let pos = pr.pose_at(closest).position;
+                let (sq, _) = project(pq, pos);
+                let along_q = |dir: f64| {
+                    let mut x = sq;
+                    loop {
+                        let next = x + dir * NEAR_STEP_M;
+                        if !(0.0..=pq.length()).contains(&next) || covered(q, r, next) {
+                            break x;
+                        }
+                        let (sr, d) = project(pr, pq.pose_at(next).position);
+                        if d >= clearance(r, sr, q, next) {
+                            break x;
+                        }
+                        x = next;
+                    }
+                };
+                let at_q = pq.pose_at(sq).position;
+                found.push(Contact {
+                    routes: [r, q],
+                    at: [closest, sq],
+                    point: Point::new(0.5 * (pos.x + at_q.x), 0.5 * (pos.y + at_q.y)),
+                    merge: false,
+                    extent: [[from, to], [along_q(-1.0), along_q(1.0)]],
+                });
+            }
+        }
+    }
+    out.extend(found);
     out
 }

@@ -78,15 +78,24 @@ pub fn stoppable(x: f64, v: f64, p: &Params) -> bool {
     x - STOP_MARGIN_M > 0.0 && v * v / (2.0 * p.b_max_mps2) < x - STOP_MARGIN_M
 }
 
-/// [`hold`], aiming at [`STANDOFF_M`] before the entry while that is still
-/// possible, and at the zone entry itself after.
+/// Where (m before the stop line) a held vehicle that can no longer make
+/// the [`STANDOFF_M`] comes to rest, if it still can: far enough back that
+/// the others can prove it stoppable from a beacon two ticks old (from rest
+/// it would need to be within about 0.31 m of its line to be unprovable).
+/// Two vehicles of different classes at rest nearer their lines than that
+/// can never prove each other stoppable and would block each other for
+/// good.
+pub const PROVABLE_REST_M: f64 = 0.5;
+
+/// [`hold`], aiming at [`STANDOFF_M`] before the line while that is still
+/// possible, then at [`PROVABLE_REST_M`] before it, and at the line itself
+/// after.
 pub fn hold_back(x: f64, v: f64, u: f64, p: &Params) -> Option<f64> {
-    let back = x - (STANDOFF_M - STOP_MARGIN_M);
-    if stoppable(back, v, p) {
-        hold(back, v, u, p)
-    } else {
-        hold(x, v, u, p)
-    }
+    [STANDOFF_M, PROVABLE_REST_M]
+        .into_iter()
+        .map(|rest| x - (rest - STOP_MARGIN_M))
+        .find(|&back| stoppable(back, v, p))
+        .map_or_else(|| hold(x, v, u, p), |back| hold(back, v, u, p))
 }
 
 /// The furthest a vehicle can be after `ticks` ticks from `(s, v)`: full
@@ -171,16 +180,22 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
-    #[test]
-    fn a_held_vehicle_waits_at_the_standoff() {
-        let p = Params::default();
-        let (mut x, mut v) = (30.0, 5.0);
-        for _ in 0..200 {
-            let a = hold_back(x, v, p.a_max_mps2, &p).unwrap();
-            let st = step(VehicleState { s: 0.0, v, a: 0.0 }, a, p.tick_s, &p);
+    /// Where a vehicle `x` m before its line at `v` m/s, held back every
+    /// tick while it would rather accelerate, ends up: `(x, v)` after `ticks`.
+    fn held(mut x: f64, mut v: f64, ticks: usize, p: &Params) -> (f64, f64) {
+        for _ in 0..ticks {
+            let a = hold_back(x, v, p.a_max_mps2, p).unwrap();
+            let st = step(VehicleState { s: 0.0, v, a: 0.0 }, a, p.tick_s, p);
             x -= st.s;
             v = st.v;
         }
+        (x, v)
+    }
+
+    #[test]
+    fn a_held_vehicle_waits_at_the_standoff() {
+        let p = Params::default();
+        let (x, v) = held(30.0, 5.0, 200, &p);
         assert!(v < 1e-6, "{v}");
         assert!(x > STANDOFF_M - 0.01 && x < STANDOFF_M + 0.05, "{x}");
         // and there, fresh beacons prove it stoppable
@@ -218,6 +233,33 @@ mod tests {
             ..j
         };
         assert!(may_commit(&[gone], false, &p));
+    }
+
+    #[test]
+    fn a_vehicle_held_late_still_rests_where_it_can_be_proven_stoppable() {
+        let p = Params::default();
+        // too fast to make the standoff, not too fast to stop 0.5 m back
+        assert!(!stoppable(2.4 - (STANDOFF_M - STOP_MARGIN_M), 3.0, &p));
+        let (x, v) = held(2.4, 3.0, 100, &p);
+        assert!(v < 1e-6, "{v}");
+        assert!(
+            (PROVABLE_REST_M - 0.01..PROVABLE_REST_M + 0.05).contains(&x),
+            "{x}"
+        );
+        let seen = Seen {
+            line_m: x,
+            exit_m: x + 10.0,
+            s: 0.0,
+            v,
+            ticks: 2,
+        };
+        assert!(seen.proven_stoppable(&p));
+        // at the line itself it could not be
+        let at_line = Seen {
+            line_m: 0.25,
+            ..seen
+        };
+        assert!(!at_line.proven_stoppable(&p));
     }
 
     proptest! {

@@ -22,7 +22,7 @@ use std::path::{Path, PathBuf};
 use support::{etiquette, leftovers, repo, scratch, summary, RUN_DEADLINE};
 
 /// Seconds of arrivals in a CI run.
-const CI_DURATION_S: f64 = 40.0;
+const CI_DURATION_S: f64 = 60.0;
 
 /// The seeds every scenario runs on.
 const SEEDS: [u64; 2] = [1, 2];
@@ -80,10 +80,10 @@ fn runs_safe_agreed_and_complete(name: &str) {
             "{name} seed {seed}: {stdout}"
         );
         assert_eq!(s["violations"], 0, "{name} seed {seed}: {s}");
-        assert!(
-            s["min_separation_m"].as_f64().unwrap() >= 1.0,
-            "{name} seed {seed}: {s}"
-        );
+        // `null` when no two vehicles were ever near enough to measure
+        if let Some(min) = s["min_separation_m"].as_f64() {
+            assert!(min >= 1.0, "{name} seed {seed}: {s}");
+        }
         assert!(s["vehicles"].as_u64().unwrap() > 0, "{name} seed {seed}");
         assert_eq!(
             s["completed"], s["vehicles"],
