@@ -57,7 +57,7 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use etiquette_common::consensus::{decide_at, Decision, Observed};
+use etiquette_common::consensus::{decide_at, Decision, Observed, COMMIT_WITHIN_S};
 use etiquette_common::keys::{cell_of, cells_within, Keys};
 use etiquette_common::planner::{self, Approach, PlanKind};
 use etiquette_common::run::{ClockMode, Manifest, RouteZone, RunRoad, PARK_ROOM_M};
@@ -370,15 +370,18 @@ pub async fn run(
         } else {
             Vec::new()
         };
-        // The head's plan, delayed if a later zone of the chain requires it:
-        // entering zone j at t_req_j needs the head entered no earlier than
-        // t_req_j − (distance between the entries)/v_max.
+        // The head's plan, delayed if a later zone of the chain requires it.
+        // The shield lets a vehicle past zone j's stop line only once those
+        // ahead of it there are out, so the plan must not reach that line
+        // before t_req_j: the head entered no earlier than t_req_j − (from
+        // the head's entry to zone j's line)/v_max. For a zone chained to
+        // the head (one line for both) that is t_req_j itself.
         let head = chain.first().and_then(|h| {
             let (hz, hd) = decisions.first().filter(|(z, _)| z.zone == h.zone)?;
             let own = own_last.as_ref()?;
             let need = decisions
                 .iter()
-                .map(|(z, d)| d.t_req - (z.member.entry - hz.member.entry).max(0.0) / p.v_max_mps)
+                .map(|(z, d)| d.t_req - (z.member.line - hz.member.entry).max(0.0) / p.v_max_mps)
                 .fold(hd.t_req, f64::max);
             let zone_p = Params {
                 zone_half_m: road.points[hz.zone].half_m,
@@ -499,6 +502,27 @@ pub async fn run(
                 .find(|&xb| xb > stop);
                 if let Some(xb) = back {
                     u = u.min(-(odom.v * odom.v) / (2.0 * xb.max(0.1)));
+                }
+            }
+        }
+        // Parking: a vehicle that is not about to enter its next zone rests
+        // no nearer its stop line than `PROVABLE_REST_M`, where the others
+        // can still prove it stoppable. Creeping on into that band on a slow
+        // plan, while the shield happened to allow it, left two vehicles of
+        // different classes at rest within a few centimetres of their lines
+        // of one merge, neither provable to the other: held for good.
+        if let Some(h) = chain.first() {
+            let x = h.member.line.min(h.member.entry) - odom.s;
+            let going = decisions.first().is_some_and(|(_, d)| d.me_committed)
+                || (head.is_some()
+                    && plan
+                        .as_ref()
+                        .is_some_and(|tr| tr.t_in_abs - t <= COMMIT_WITHIN_S));
+
+            if x > 0.0 && !going {
+                let back = x - (shield::PROVABLE_REST_M - shield::STOP_MARGIN_M);
+                if let Some(parked) = shield::hold(back, odom.v, u, &p) {
+                    u = u.min(parked);
                 }
             }
         }

@@ -28,7 +28,8 @@
 //! - **Committed**: a vehicle that can no longer comfortably stop before its
 //!   stop line (`v²/(2·b_comf) ≥ x`; the line is the zone's entry, or the
 //!   entry of the first zone of the chain the zone belongs to on its route),
-//!   is within [`COMMIT_WITHIN_S`] of it, or is inside; and everything ahead
+//!   is moving on within [`crate::shield::PROVABLE_REST_M`] of it and
+//!   due there within [`COMMIT_WITHIN_S`], or is inside; and everything ahead
 //!   of a committed vehicle on its lane. Committed vehicles are a fixed
 //!   prefix of the order, by expected entry (then id), lane order kept.
 //! - **Order**: least action (the exact DP) or first-come-first-served:
@@ -220,9 +221,17 @@ pub struct Decision {
     pub overdue: usize,
 }
 
-/// Whether a vehicle `x` m from the zone entry at `v` m/s is committed.
+/// Whether a vehicle `x` m from its stop line at `v` m/s is committed:
+/// inside, unable to stop comfortably before the line, or moving on within
+/// [`crate::shield::PROVABLE_REST_M`] of it and due there within
+/// [`COMMIT_WITHIN_S`]. (A vehicle only moves into that band when it means
+/// to enter: one that waits rests behind it. Applied further out, the time
+/// test called a vehicle braking for its turn "committed" for a tick while
+/// it still passed [`COMMIT_WITHIN_S`], and its claim did not hold.)
 pub fn is_committed(x: f64, v: f64, p: &Params) -> bool {
-    x <= 0.0 || v * v / (2.0 * p.b_comf_mps2) >= x || (v > 0.0 && x / v <= COMMIT_WITHIN_S)
+    x <= 0.0
+        || v * v / (2.0 * p.b_comf_mps2) >= x
+        || (v > 0.0 && x <= crate::shield::PROVABLE_REST_M && x / v <= COMMIT_WITHIN_S)
 }
 
 /// Decides the order at `point` for vehicle `me`, from `observed` (which
@@ -247,6 +256,33 @@ pub fn decide(
 /// one more constrained solve per coupled vehicle and only feeds the audit).
 #[allow(clippy::too_many_arguments)]
 pub fn decide_at(
+    me: &VehicleId,
+    t: f64,
+    observed: &[Observed],
+    point: &ConflictPoint,
+    horizon_m: f64,
+    params: &Params,
+    policy: Policy,
+    runner_up_wanted: bool,
+) -> Option<Decision> {
+    decide_by(
+        Method::Dp,
+        me,
+        t,
+        observed,
+        point,
+        horizon_m,
+        params,
+        policy,
+        runner_up_wanted,
+    )
+}
+
+/// [`decide_at`] with the given solver: the DP in production, brute force
+/// as the reference its tests compare it with.
+#[allow(clippy::too_many_arguments)]
+fn decide_by(
+    method: Method,
     me: &VehicleId,
     t: f64,
     observed: &[Observed],
@@ -386,10 +422,10 @@ pub fn decide_at(
     let (best, second) = match policy {
         Policy::LeastAction => {
             let best = pb
-                .solve_constrained(Method::Dp, &prefix, None)
-                .or_else(|| pb.solve(Method::Dp))?;
+                .solve_constrained(method, &prefix, None)
+                .or_else(|| pb.solve(method))?;
             let second = if runner_up_wanted {
-                runner_up(&pb, &best, prefix.len())
+                runner_up(&pb, &best, prefix.len(), method)
             } else {
                 None
             };
@@ -402,7 +438,7 @@ pub fn decide_at(
                 .filter(|i| !prefix.contains(i))
                 .collect();
             let order: Vec<usize> = prefix.iter().chain(&rest).copied().collect();
-            let best = pb.evaluate(&order).or_else(|| pb.solve(Method::Dp))?;
+            let best = pb.evaluate(&order).or_else(|| pb.solve(method))?;
             (best, None)
         }
     };
@@ -434,9 +470,9 @@ pub fn decide_at(
 }
 
 /// The runner-up among orders that keep the committed prefix.
-fn runner_up(pb: &Problem, best: &Solution, fixed: usize) -> Option<Solution> {
+fn runner_up(pb: &Problem, best: &Solution, fixed: usize, method: Method) -> Option<Solution> {
     (fixed..best.order.len())
-        .filter_map(|k| pb.solve_constrained(Method::Dp, &best.order[..k], Some(best.order[k])))
+        .filter_map(|k| pb.solve_constrained(method, &best.order[..k], Some(best.order[k])))
         .min_by_key(|s| s.cost_q)
 }
 
@@ -607,5 +643,88 @@ mod tests {
         .unwrap();
         assert_eq!(other.order, late.order);
         assert!(other.t_req >= late.plan.t_out + p.headway_s - 1e-9);
+    }
+
+    /// Every road shipped under `scenarios/b3d/`, built as the processes
+    /// build it.
+    fn b3d_roads() -> Vec<(String, crate::run::RunRoad, Params, f64)> {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/b3d");
+        let mut files: Vec<_> = std::fs::read_dir(&dir)
+            .expect("scenarios/b3d is readable")
+            .map(|e| e.expect("directory entry").path())
+            .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+            .collect();
+        files.sort();
+        files
+            .iter()
+            .map(|f| {
+                let sc = crate::scenario::Scenario::load(f).expect("shipped scenario parses");
+                let road = crate::run::RunRoad::new(&sc).expect("shipped road builds");
+                (sc.name.clone(), road, sc.params, sc.sensing.horizon_m)
+            })
+            .collect()
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(120))]
+
+        /// On the roads of several conflict zones that ship (crossings and
+        /// merges, files split by upstream branches, stop lines of chained
+        /// zones, committed prefixes, overdue vehicles), every vehicle's
+        /// decision at every zone is the same with the DP as with brute
+        /// force: order, cost, runner-up, plan and required entry.
+        #[test]
+        fn decisions_at_every_zone_of_every_b3d_road_equal_brute_force(
+            pick in 0usize..64,
+            at in 0usize..64,
+            vehicles in proptest::collection::vec(
+                (0usize..64, proptest::option::weighted(0.25, 0usize..8), 0.0f64..1.0, 0u32..9, 0.0f64..150.0),
+                1..=6,
+            ),
+        ) {
+            thread_local! {
+                static ROADS: Vec<(String, crate::run::RunRoad, Params, f64)> = b3d_roads();
+            }
+            ROADS.with(|roads| -> Result<(), proptest::test_runner::TestCaseError> {
+                let (name, road, params, horizon) = &roads[pick % roads.len()];
+                let t = 150.0;
+                // Vehicles on the routes through one zone, each somewhere
+                // from 40 m before that zone (or, for some, another zone of
+                // its route) to its middle; same-route vehicles at least 6 m
+                // apart.
+                let hub = &road.points[at % road.points.len()];
+                let mut observed: Vec<Observed> = Vec::new();
+                for (k, &(r, other, frac, v, waited)) in vehicles.iter().enumerate() {
+                    let route = hub.members[r % hub.members.len()].route;
+                    let zones = road.zones_on(route);
+                    let m = match other {
+                        Some(z) => zones[z % zones.len()].member,
+                        None => hub.members[r % hub.members.len()],
+                    };
+                    let s = (m.entry - 40.0 * frac + 0.5 * (m.exit - m.entry) * (1.0 - frac)).max(0.0);
+                    if observed.iter().any(|o| o.route == route && (o.s - s).abs() < 6.0) {
+                        continue;
+                    }
+                    observed.push(Observed {
+                        id: format!("v{k}").as_str().into(),
+                        route,
+                        s,
+                        v: f64::from(v) * 1.5,
+                        entered_at: t - waited,
+                        hazard: false,
+                    });
+                }
+                for point in &road.points {
+                    for me in &observed {
+                        let by = |method| {
+                            decide_by(method, &me.id, t, &observed, point, *horizon, params, Policy::LeastAction, true)
+                        };
+                        let (dp, bf) = (by(Method::Dp), by(Method::Brute));
+                        proptest::prop_assert_eq!(dp, bf, "{} at ({}, {}) for {}", name, point.x, point.y, me.id);
+                    }
+                }
+                Ok(())
+            })?;
+        }
     }
 }

@@ -74,7 +74,10 @@ pub enum PlanKind {
 pub struct Plan {
     /// The plan's shape.
     pub kind: PlanKind,
-    /// Entry time (s); 0 for [`PlanKind::InZone`].
+    /// Entry time (s). For [`PlanKind::InZone`] it is in the past: the
+    /// front's distance past the entry at its current speed (no earlier
+    /// than 10 s per metre at rest), so that a follower's headway counts
+    /// from when its leader entered, not from now.
     pub t_in: f64,
     /// Time (s) at which the rear leaves the zone.
     pub t_out: f64,
@@ -360,15 +363,26 @@ fn stop_shape(
     leader: Option<(&Trajectory, f64, f64)>,
     p: &Params,
 ) -> Option<StopShape> {
+    // Each phase's peak acceleration is (2/3)·v²/length: at the start of the
+    // braking phase and at the end of the accelerating one.
+    let x1_min = (2.0 / 3.0) * v0 * v0 / p.b_comf_mps2;
+    // The entry-speed floor is what the vehicle can reach from its current
+    // speed; crawling up to its line, that leaves no room to stop and pull
+    // away again at it, and a vehicle that must wait there would have no
+    // plan at all (two such vehicles at one merge made every order
+    // infeasible, and everyone stopped for good). After a stop it enters at
+    // what it can reach from rest in the room left.
+    let v1 = if x1_min > (x - (2.0 / 3.0) * v1 * v1 / p.a_max_mps2).min(rest_cap) + TOL {
+        v1.min((1.5 * p.a_max_mps2 * (x - x1_min).max(0.0)).sqrt())
+    } else {
+        v1
+    };
     if v1 <= 0.0 {
         return None;
     }
     let w0 = v0.powf(1.5);
     let w1 = v1.powf(1.5);
-    // Each phase's peak acceleration is (2/3)·v²/length: at the start of the
-    // braking phase and at the end of the accelerating one.
     let x2_min = (2.0 / 3.0) * v1 * v1 / p.a_max_mps2;
-    let x1_min = (2.0 / 3.0) * v0 * v0 / p.b_comf_mps2;
     let x1_max = (x - x2_min).min(rest_cap);
     if x1_min > x1_max + TOL {
         return None;
@@ -465,7 +479,11 @@ fn in_zone_plan(x: f64, v0: f64, occ: f64, p: &Params) -> Plan {
     let accel = if dur > 0.0 { a } else { 0.0 };
     Plan {
         kind: PlanKind::InZone,
-        t_in: 0.0,
+        // Taken as 0, a leader inside a long merge zone would hold its
+        // follower a headway from *now* at every tick: the follower slowed
+        // tick after tick until no plan was left, and stopped at the line it
+        // had committed to cross.
+        t_in: x / v0.max(0.1),
         t_out: t_out.max(0.0),
         // The speed it leaves with, which is what a follower must not exceed.
         v_in: v0 + accel * dur,
@@ -598,7 +616,15 @@ mod tests {
                 prop_assert!((e - pl.energy).abs() < 1e-3 * (1.0 + pl.energy), "E {} vs {}", e, pl.energy);
                 prop_assert!(vmin >= -1e-6 && vmax <= params.v_max_mps + 1e-6);
                 prop_assert!(umin >= -params.b_comf_mps2 - 1e-6 && umax <= params.a_max_mps2 + 1e-6);
-                prop_assert!(pl.v_in + 1e-9 >= free.v_lo.min(params.v_cross_mps));
+                // The entry-speed floor, except after a stop with no room to
+                // brake to rest and pull away to it: then what the vehicle
+                // reaches from rest in the room its braking leaves.
+                let from_rest = (1.5 * params.a_max_mps2
+                    * (a.entry_m - (2.0 / 3.0) * a.speed_mps * a.speed_mps / params.b_comf_mps2).max(0.0))
+                .sqrt();
+                let floor = free.v_lo.min(params.v_cross_mps);
+                let floor = if pl.kind == PlanKind::StopAndGo { floor.min(from_rest) } else { floor };
+                prop_assert!(pl.v_in > 0.0 && pl.v_in + 1e-9 >= floor, "v_in {} below {}", pl.v_in, floor);
                 // constant speed through the zone
                 let tr = pl.trajectory();
                 let inside = tr.at(0.5 * (pl.t_in + pl.t_out));
