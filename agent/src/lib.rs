@@ -326,11 +326,15 @@ pub async fn run(
             .iter()
             .position(|z| odom.s - p.length_m < z.member.exit);
         // ... and at the zones after it that come too soon to wait for
-        // comfortably: less room than a comfortable stop from the speed it
-        // will cross at. Their orders delay its plan as a chain's do; its
-        // stop line stays where the geometry puts it.
+        // comfortably: less room than the planner's shortest comfortable
+        // stop from the speed it will cross at (its braking phase peaks at
+        // (2/3)·v²/length, so it needs (2/3)·v²/b_comf, not the v²/(2·b_comf)
+        // of a constant deceleration: judged by the latter, a vehicle left a
+        // merge with a plan that could no longer wait at the next one).
+        // Their orders delay its plan as a chain's do; its stop line stays
+        // where the geometry puts it.
         let v_ref = odom.v.max(p.v_cross_mps);
-        let soon = PARK_ROOM_M + v_ref * v_ref / (2.0 * p.b_comf_mps2);
+        let soon = PARK_ROOM_M + (2.0 / 3.0) * v_ref * v_ref / p.b_comf_mps2;
         let chain: &[RouteZone] = match next {
             Some(i) => {
                 let mut j = i + 1;
