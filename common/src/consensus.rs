@@ -666,7 +666,7 @@ mod tests {
     }
 
     proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(120))]
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(400))]
 
         /// On the roads of several conflict zones that ship (crossings and
         /// merges, files split by upstream branches, stop lines of chained

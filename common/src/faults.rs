@@ -183,7 +183,13 @@ impl Faults {
         for (i, pt) in self.partition.iter().enumerate() {
             let f = |n: &str| format!("faults.partition[{i}].{n}");
             check(&f("from_s"), pt.from_s, 0.0, 1e6, "in [0, 1e6] s")?;
-            check(&f("until_s"), pt.until_s, pt.from_s, 1e6, "in [from_s, 1e6] s")?;
+            check(
+                &f("until_s"),
+                pt.until_s,
+                pt.from_s,
+                1e6,
+                "in [from_s, 1e6] s",
+            )?;
             if pt.vehicles.is_empty() {
                 return Err(FaultError {
                     field: f("vehicles"),
@@ -193,7 +199,13 @@ impl Faults {
             }
         }
         for (i, c) in self.crash.iter().enumerate() {
-            check(&format!("faults.crash[{i}].at_s"), c.at_s, 0.0, 1e6, "in [0, 1e6] s")?;
+            check(
+                &format!("faults.crash[{i}].at_s"),
+                c.at_s,
+                0.0,
+                1e6,
+                "in [0, 1e6] s",
+            )?;
         }
         Ok(())
     }
@@ -265,7 +277,9 @@ impl Faults {
         let jitter = self.jitter.max(0.0) as u32;
         let mut delay = self.delay.max(0.0) as u32;
         if jitter > 0 {
-            delay += (draw(3) * f64::from(jitter + 1)).floor().min(f64::from(jitter)) as u32;
+            delay += (draw(3) * f64::from(jitter + 1))
+                .floor()
+                .min(f64::from(jitter)) as u32;
         }
         let reordered = draw(4) < self.reorder;
         if reordered {
@@ -346,7 +360,13 @@ mod tests {
             ..Faults::default()
         };
         let r = rate(&f, 20_000, |x| {
-            matches!(x, Fate::Deliver { duplicate_after: Some(_), .. })
+            matches!(
+                x,
+                Fate::Deliver {
+                    duplicate_after: Some(_),
+                    ..
+                }
+            )
         });
         assert!((r - 0.2).abs() < 0.02, "{r}");
         // Gilbert–Elliott: stationary bad fraction enter/(enter+leave)

@@ -221,7 +221,11 @@ impl RunRoad {
         let bends = Bends::new(&routes);
         let clearance = |a: usize, sa: f64, b: usize, sb: f64| {
             let bulge = |r: usize, s: f64| {
-                footprint_bulge_m(bends.radius_near(r, s, 0.5 * p.length_m), p.length_m, p.width_m)
+                footprint_bulge_m(
+                    bends.radius_near(r, s, 0.5 * p.length_m),
+                    p.length_m,
+                    p.width_m,
+                )
             };
             p.width_m + p.epsilon_m + CLEARANCE_MARGIN_M + bulge(a, sa) + bulge(b, sb)
         };
@@ -557,7 +561,10 @@ fn near_reach(
     let mut x = from;
     loop {
         x += dir * NEAR_STEP_M;
-        if (x - from).abs() > limit || !(0.0..=pa.length()).contains(&x) || (x - last).abs() > NEAR_GAP_M {
+        if (x - from).abs() > limit
+            || !(0.0..=pa.length()).contains(&x)
+            || (x - last).abs() > NEAR_GAP_M
+        {
             return last;
         }
         let (sb, d) = project(pb, pa.pose_at(x).position);
@@ -620,7 +627,8 @@ fn contacts(
                         s >= c.extent[k][0] - NEAR_STEP_M && s <= c.extent[k][1] + NEAR_STEP_M
                     }
                 }) || shared.get(&(route, other)).is_some_and(|v| {
-                    v.iter().any(|st| s >= st.lo - NEAR_STEP_M && s <= st.hi + st.tail + NEAR_STEP_M)
+                    v.iter()
+                        .any(|st| s >= st.lo - NEAR_STEP_M && s <= st.hi + st.tail + NEAR_STEP_M)
                 })
             };
             let mut runs: Vec<(f64, f64, f64, f64)> = Vec::new(); // from, to, closest s, its distance

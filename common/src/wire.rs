@@ -128,7 +128,8 @@ impl Message {
             Self::Tick(m) => m.t.is_finite(),
             Self::Odometry(m) => {
                 [m.s, m.v, m.a].iter().all(|x| x.is_finite())
-                    && m.lead.is_none_or(|l| l.gap_m.is_finite() && l.v.is_finite())
+                    && m.lead
+                        .is_none_or(|l| l.gap_m.is_finite() && l.v.is_finite())
             }
             Self::Command(m) => m.accel.is_finite(),
             Self::Beacon(m) => [m.s, m.v, m.a, m.x, m.y, m.heading, m.length, m.entered_at]

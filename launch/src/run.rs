@@ -336,7 +336,13 @@ pub async fn run(
         .iter()
         .map(|c| (c.vehicle.to_string(), c.at_s))
         .collect();
-    let crashed = |id: &str| scenario.faults.crash.iter().any(|c| c.vehicle.as_str() == id);
+    let crashed = |id: &str| {
+        scenario
+            .faults
+            .crash
+            .iter()
+            .any(|c| c.vehicle.as_str() == id)
+    };
     let mut fault_events: Vec<serde_json::Value> = Vec::new();
     let mut failures: Vec<String> = Vec::new();
     let mut peak = 0usize;

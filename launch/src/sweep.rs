@@ -271,7 +271,9 @@ fn to_markdown(opts: &SweepOptions, cells: &[Cell]) -> String {
         opts.policy
     );
     out.push_str("| drop | delay (ticks) | runs | failed | violations | min separation (m) | order agreement (mean / min) | completed | throughput (veh/h) | mean delay (s) | shield ticks |\n");
-    out.push_str("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n");
+    out.push_str(
+        "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
+    );
     for list in groups.values() {
         let ok: Vec<&Summary> = list.iter().filter_map(|c| c.result.as_ref().ok()).collect();
         let failed = list.len() - ok.len();

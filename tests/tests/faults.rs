@@ -15,7 +15,14 @@ use support::{etiquette, leftovers, scratch, summary, RUN_DEADLINE};
 fn faulty_run(name: &str, flags: &[&str]) -> Value {
     let dir = scratch(name);
     let d = dir.to_str().unwrap();
-    let mut args = vec!["run", "scenarios/cross-smoke.toml", "--seed", "11", "--out", d];
+    let mut args = vec![
+        "run",
+        "scenarios/cross-smoke.toml",
+        "--seed",
+        "11",
+        "--out",
+        d,
+    ];
     args.extend_from_slice(flags);
     let out = etiquette(&args, RUN_DEADLINE);
     let stderr = String::from_utf8_lossy(&out.stderr);
@@ -47,10 +54,8 @@ fn other_faults(events: &str, fault: &str) -> u64 {
 }
 
 fn faults_recorded(s: &Value, dir_name: &str, fault: &str) -> usize {
-    let dir = std::env::temp_dir().join(format!(
-        "etiquette-test-{dir_name}-{}",
-        std::process::id()
-    ));
+    let dir =
+        std::env::temp_dir().join(format!("etiquette-test-{dir_name}-{}", std::process::id()));
     let events = std::fs::read_to_string(dir.join("events.jsonl")).unwrap();
     let n = events
         .lines()
@@ -81,7 +86,10 @@ fn a_five_tick_delay_is_safe() {
 fn duplicates_and_reordering_are_safe_and_duplicates_are_rejected() {
     let s = faulty_run("dup", &["--duplicate", "0.3", "--reorder", "0.3"]);
     assert!(faults_recorded(&s, "dup", "reorder") > 10, "{s}");
-    assert!(s["rejected_messages"]["duplicate"].as_u64().unwrap() > 10, "{s}");
+    assert!(
+        s["rejected_messages"]["duplicate"].as_u64().unwrap() > 10,
+        "{s}"
+    );
 }
 
 #[test]
@@ -106,10 +114,15 @@ fn a_partitioned_vehicle_is_safe_and_the_shield_acts() {
         .filter(|e| e["event"] == "shield" && e["id"] == "v0003")
         .collect();
     assert!(
-        shield.iter().any(|e| e["action"] == "hold" && e["blind"] == true),
+        shield
+            .iter()
+            .any(|e| e["action"] == "hold" && e["blind"] == true),
         "{shield:?}"
     );
-    assert!(shield.iter().any(|e| e["action"] == "release"), "{shield:?}");
+    assert!(
+        shield.iter().any(|e| e["action"] == "release"),
+        "{shield:?}"
+    );
 }
 
 #[test]
@@ -130,7 +143,10 @@ fn a_faulty_lockstep_run_replays_exactly() {
         let d = std::env::temp_dir().join(format!("etiquette-test-{n}-{}", std::process::id()));
         std::fs::read(d.join("trajectories.csv")).unwrap()
     };
-    assert!(read("replay-a") == read("replay-b"), "same seed and faults, different runs");
+    assert!(
+        read("replay-a") == read("replay-b"),
+        "same seed and faults, different runs"
+    );
 }
 
 #[test]
@@ -143,7 +159,12 @@ fn bad_fault_flags_exit_2_naming_the_flag() {
         (vec!["--crash", "v9999@3"], "faults.crash[0].vehicle"),
     ] {
         let dir = scratch("badfault");
-        let mut args = vec!["run", "scenarios/cross-smoke.toml", "--out", dir.to_str().unwrap()];
+        let mut args = vec![
+            "run",
+            "scenarios/cross-smoke.toml",
+            "--out",
+            dir.to_str().unwrap(),
+        ];
         args.extend_from_slice(&flags);
         let out = etiquette(&args, RUN_DEADLINE);
         let stderr = String::from_utf8_lossy(&out.stderr);

@@ -41,7 +41,10 @@ fn attack(keys: &Keys, road: &RunRoad, real: Option<&Beacon>, k: u64) -> Vec<(St
     nan.v = f64::NAN;
     let mut out = vec![
         // not a payload at all
-        (keys.beacon(0, 0, &v1), vec![SCHEMA_VERSION, 4, 0xff, 0xfe, 0xfd]),
+        (
+            keys.beacon(0, 0, &v1),
+            vec![SCHEMA_VERSION, 4, 0xff, 0xfe, 0xfd],
+        ),
         // a beacon cut short
         (keys.beacon(0, 0, &v1), good[..good.len() / 2].to_vec()),
         // a schema from the future
@@ -58,9 +61,15 @@ fn attack(keys: &Keys, road: &RunRoad, real: Option<&Beacon>, k: u64) -> Vec<(St
             encode(&Message::Beacon(fake("v9999", 5.0))),
         ),
         // one vehicle's key claiming to be another
-        (keys.beacon(0, 0, &v1), encode(&Message::Beacon(fake("v0002", 5.0)))),
+        (
+            keys.beacon(0, 0, &v1),
+            encode(&Message::Beacon(fake("v0002", 5.0))),
+        ),
         // the wrong kind of message on a beacon key
-        (keys.beacon(-1, 0, &v1), encode(&Message::Tick(Tick { k, t: 0.0 }))),
+        (
+            keys.beacon(-1, 0, &v1),
+            encode(&Message::Tick(Tick { k, t: 0.0 })),
+        ),
         // garbage commands to the world
         (keys.cmd(&v1), vec![SCHEMA_VERSION, 3, 1]),
     ];
@@ -168,9 +177,19 @@ async fn hostile_payloads_are_rejected_and_change_nothing() {
     let clean = scratch("hostile-clean");
     let attacked = scratch("hostile-attacked");
     let out = run_once(&clean, false).await;
-    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let out = run_once(&attacked, true).await;
-    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let s = summary(&attacked);
     assert_eq!(s["violations"], 0);
     let rejected = &s["rejected_messages"];
@@ -182,12 +201,18 @@ async fn hostile_payloads_are_rejected_and_change_nothing() {
         "forged_id",
         "wrong_kind",
     ] {
-        assert!(rejected[cause].as_u64().unwrap_or(0) > 0, "no {cause} in {rejected}");
+        assert!(
+            rejected[cause].as_u64().unwrap_or(0) > 0,
+            "no {cause} in {rejected}"
+        );
     }
     let jumps = rejected["impossible_jump"].as_u64().unwrap_or(0)
         + rejected["duplicate"].as_u64().unwrap_or(0);
     assert!(jumps > 0, "forged jumps were not rejected: {rejected}");
     assert_eq!(summary(&clean)["rejected_messages"], serde_json::json!({}));
     let read = |d: &std::path::Path| std::fs::read(d.join("trajectories.csv")).unwrap();
-    assert!(read(&clean) == read(&attacked), "the attack changed the run");
+    assert!(
+        read(&clean) == read(&attacked),
+        "the attack changed the run"
+    );
 }

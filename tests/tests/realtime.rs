@@ -26,7 +26,10 @@ fn a_realtime_run_ends_with_a_safe_verdict() {
         })
         .collect::<Vec<_>>()
         .join("\n");
-    assert!(short.contains("drain_s = 20.0"), "the smoke scenario sets drain_s");
+    assert!(
+        short.contains("drain_s = 20.0"),
+        "the smoke scenario sets drain_s"
+    );
     let scenario = dir.join("short.toml");
     std::fs::write(&scenario, short).unwrap();
     let out_dir = dir.join("run");
@@ -51,6 +54,9 @@ fn a_realtime_run_ends_with_a_safe_verdict() {
     assert!(s["vehicles"].as_u64().unwrap() > 0);
     // simulated time went at about wall-clock rate
     let (sim, wall) = (s["sim_s"].as_f64().unwrap(), s["wall_s"].as_f64().unwrap());
-    assert!(wall >= 0.9 * sim, "realtime ran faster than the clock: {sim} s in {wall} s");
+    assert!(
+        wall >= 0.9 * sim,
+        "realtime ran faster than the clock: {sim} s in {wall} s"
+    );
     assert!(leftovers(out_dir.to_str().unwrap()).is_empty());
 }
