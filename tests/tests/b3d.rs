@@ -101,9 +101,47 @@ fn runs_safe_agreed_and_complete(name: &str) {
             .map(|p| p["crossings"].as_u64().unwrap())
             .sum();
         assert!(crossings > 0, "{name} seed {seed}: {s}");
+        report_has_a_track_per_point(&dir, points.len(), &format!("{name} seed {seed}"));
         assert!(
             leftovers(d).is_empty(),
             "processes outlived {name} seed {seed}"
+        );
+    }
+}
+
+/// The run's report draws a timeline track per conflict point, and every
+/// vehicle has a mark on it for its network entry and one per zone it
+/// entered (`enter_zone` events).
+fn report_has_a_track_per_point(dir: &Path, points: usize, what: &str) {
+    let page = std::fs::read_to_string(dir.join("report.html")).unwrap();
+    let start = page
+        .find(r#"<svg id="timeline""#)
+        .unwrap_or_else(|| panic!("{what}: no timeline"));
+    let timeline = &page[start..start + page[start..].find("</svg>").unwrap()];
+    for i in 0..points {
+        assert!(
+            timeline.contains(&format!(">point {i} (merge)<"))
+                || timeline.contains(&format!(">point {i} (crossing)<"))
+                || points == 1,
+            "{what}: no timeline track for point {i}"
+        );
+    }
+    let events = std::fs::read_to_string(dir.join("events.jsonl")).unwrap();
+    let mut marks: std::collections::BTreeMap<String, usize> = Default::default();
+    for line in events.lines() {
+        let e: serde_json::Value = serde_json::from_str(line).unwrap();
+        if e["event"] == "spawn" || e["event"] == "enter_zone" {
+            *marks
+                .entry(e["id"].as_str().unwrap().to_owned())
+                .or_default() += 1;
+        }
+    }
+    assert!(!marks.is_empty(), "{what}: no vehicle entered");
+    for (id, n) in marks {
+        let drawn = timeline.matches(&format!(r#"data-id="{id}""#)).count();
+        assert_eq!(
+            drawn, n,
+            "{what}: {id} has {drawn} timeline marks, {n} events"
         );
     }
 }

@@ -35,18 +35,37 @@ fn time_axis(rec: &RunRecord) -> Axis {
     Axis::new(0.0, end_time(rec), "simulated time (s)")
 }
 
-/// The paper's timeline: network entry times on the top track, conflict-zone
-/// entry times on the bottom track, one mark per vehicle coloured by its
-/// approach, with a faint line joining each vehicle's two marks.
+/// The paper's timeline: network entry times on the top track, and below
+/// it one track per conflict point with the times vehicles entered its zone
+/// (the paper's single cross has one), one mark per vehicle and crossing,
+/// coloured by approach, with a faint line joining each vehicle's network
+/// entry to its first crossing.
 pub fn timeline(rec: &RunRecord) -> String {
-    let mut c = Chart::new("timeline", time_axis(rec), Axis::new(-0.6, 1.6, ""))
-        .size(1100.0, 230.0)
-        .left_margin(150.0)
-        .categories(vec![
-            (1.0, "network entry".into()),
-            (0.0, "conflict-zone entry".into()),
-        ])
-        .time_cursor();
+    let points = rec.road.points.len().max(1);
+    // Tracks 26 px apart below the network-entry track, so that a road of
+    // twenty points stays readable; the paper's cross keeps its 230 px.
+    let height = (230.0 + 26.0 * (points as f64 - 1.0)).max(230.0);
+    let track = |p: u64| points as f64 - 1.0 - p as f64;
+    let mut rows = vec![(points as f64, "network entry".to_owned())];
+    if rec.road.points.len() <= 1 {
+        rows.push((0.0, "conflict-zone entry".to_owned()));
+    } else {
+        rows.extend(rec.road.points.iter().enumerate().map(|(i, z)| {
+            let kind = if z.merge { "merge" } else { "crossing" };
+            (track(i as u64), format!("point {i} ({kind})"))
+        }));
+    }
+    let mut c = Chart::new(
+        "timeline",
+        time_axis(rec),
+        Axis::new(-0.6, points as f64 + 0.6, ""),
+    )
+    .size(1100.0, height)
+    .left_margin(150.0)
+    .categories(rows)
+    .time_cursor();
+    // Marks as tall as the paper's on one track, shorter where tracks crowd.
+    let half = if points == 1 { 11.0 } else { 9.0 };
     let spawn: BTreeMap<&str, f64> = rec
         .events_of("spawn")
         .filter_map(|e| Some((e.str("id")?, e.t)))
@@ -63,16 +82,23 @@ pub fn timeline(rec: &RunRecord) -> String {
         let id = a.id.as_str();
         let colour = rec.colour(a.route_index);
         *per_approach.entry(rec.approach(a.route_index)).or_default() += 1;
-        let first_cross = crossings.get(id).and_then(|v| v.first()).map(|x| x.0);
+        let first_cross = crossings.get(id).and_then(|v| v.first()).copied();
+        let top = points as f64;
         match spawn.get(id) {
             Some(&t) => {
-                if let Some(tc) = first_cross {
-                    c.line(&[(t, 0.85), (tc, 0.15)], &format!("{colour}55"), 0.8, None);
+                if let Some((tc, p)) = first_cross {
+                    let y = track(p.unwrap_or(0));
+                    c.line(
+                        &[(t, top - 0.15), (tc, y + 0.15)],
+                        &format!("{colour}55"),
+                        0.8,
+                        None,
+                    );
                 }
                 c.tick_mark(
                     t,
-                    1.0,
-                    11.0,
+                    top,
+                    half,
                     colour,
                     id,
                     &format!(
@@ -83,7 +109,7 @@ pub fn timeline(rec: &RunRecord) -> String {
             }
             None => c.tick_mark(
                 a.time_s,
-                1.0,
+                top,
                 6.0,
                 "#999999",
                 id,
@@ -97,8 +123,8 @@ pub fn timeline(rec: &RunRecord) -> String {
             let at = point.map_or(String::new(), |p| format!(" of point {p}"));
             c.tick_mark(
                 t,
-                0.0,
-                11.0,
+                track(point.unwrap_or(0)),
+                half,
                 colour,
                 id,
                 &format!(

@@ -306,7 +306,7 @@ pub fn render(rec: &RunRecord) -> Result<String, ReportError> {
     );
     let _ = writeln!(
         h,
-        r#"<section id="timeline-section"><h2>Crossing timeline</h2><p class="caption">Top: when each vehicle entered the network. Bottom: when it entered the conflict zone. One mark per vehicle, coloured by approach; a faint line joins a vehicle's two marks, so overtaking in the order and the alternating batches show at a glance. Hover a mark for its vehicle.</p>{}</section>"#,
+        r#"<section id="timeline-section"><h2>Crossing timeline</h2><p class="caption">Top: when each vehicle entered the network. Below: when it entered the conflict zone, one track per conflict point where the road has several. One mark per vehicle and crossing, coloured by approach; a faint line joins a vehicle's network entry to its first crossing, so overtaking in the order and the alternating batches show at a glance. Hover a mark for its vehicle.</p>{}</section>"#,
         charts::timeline(rec)
     );
     h.push_str(r#"<section id="time-space-section"><h2>Time–space diagrams</h2><p class="caption">Per approach: each vehicle's front distance to its route's first conflict point against time (positive before it); the band is the conflict zone (the front between d − z and d + z + L). A flat line is a vehicle waiting.</p>"#);
