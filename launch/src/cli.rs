@@ -337,6 +337,24 @@ enum MethodArg {
     Brute,
 }
 
+/// `print!` to a stdout that may have been closed (`etiquette run … | head
+/// -1`): what was to be printed is lost, nothing else — the run's record
+/// is already on disk — where `print!` would panic.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = write!(std::io::stdout(), $($arg)*);
+    }};
+}
+
+/// `println!`, as [`say!`].
+macro_rules! sayln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
+
 /// Parses the command line and runs the subcommand; the process's exit code.
 pub fn main_entry() -> ExitCode {
     let cli = match Cli::try_parse() {
@@ -367,7 +385,7 @@ pub fn main_entry() -> ExitCode {
                 },
             ) {
                 Ok(out) => {
-                    print!("{}", out.stdout);
+                    say!("{}", out.stdout);
                     ExitCode::from(if out.solved { 0 } else { 1 })
                 }
                 Err(msg) => fail(msg),
@@ -418,7 +436,7 @@ pub fn main_entry() -> ExitCode {
                         (true, false) => "SAFE, but agents DISAGREED",
                         (false, _) => "UNSAFE: separation violated",
                     };
-                    println!(
+                    sayln!(
                         "{verdict}: {} vehicles, {} completed, {} violations, min separation {}, order agreement {}, throughput {:.0} veh/h, mean delay {:.2} s, mean batch {:.2} (seed {}, {:.1} s wall for {:.1} s simulated)",
                         s.vehicles,
                         s.completed,
@@ -432,14 +450,14 @@ pub fn main_entry() -> ExitCode {
                         s.wall_s,
                         s.sim_s
                     );
-                    println!("run directory: {}", out.run_dir.display());
+                    sayln!("run directory: {}", out.run_dir.display());
                     // Like the report, the MCAP file is a view of the
                     // record: failing to write it is said, the verdict stands.
                     if let Some(path) = mcap {
                         match crate::report::RunRecord::read(&out.run_dir)
                             .and_then(|rec| crate::mcap_export::write_mcap(&rec, &path))
                         {
-                            Ok(()) => println!("mcap: {}", path.display()),
+                            Ok(()) => sayln!("mcap: {}", path.display()),
                             Err(e) => eprintln!("error: cannot write the MCAP file: {e}"),
                         }
                     }
@@ -450,9 +468,9 @@ pub fn main_entry() -> ExitCode {
         }
         Command::Report { dir, mcap } => match crate::report::report_dir(&dir, mcap.as_deref()) {
             Ok(w) => {
-                println!("report: {}", w.page.display());
+                sayln!("report: {}", w.page.display());
                 if let Some(m) = w.mcap {
-                    println!("mcap: {}", m.display());
+                    sayln!("mcap: {}", m.display());
                 }
                 ExitCode::SUCCESS
             }
@@ -500,10 +518,10 @@ pub fn main_entry() -> ExitCode {
                         .filter(|c| c.result.as_ref().is_ok_and(|s| s.violations > 0))
                         .count();
                     match std::fs::read_to_string(&out.md) {
-                        Ok(md) => print!("{md}"),
+                        Ok(md) => say!("{md}"),
                         Err(e) => eprintln!("cannot read {}: {e}", out.md.display()),
                     }
-                    println!("sweep: {} cells, {unsafe_cells} with violations, {failed} failed; {} and {}", out.cells.len(), out.csv.display(), out.md.display());
+                    sayln!("sweep: {} cells, {unsafe_cells} with violations, {failed} failed; {} and {}", out.cells.len(), out.csv.display(), out.md.display());
                     if failed > 0 {
                         ExitCode::from(2)
                     } else {

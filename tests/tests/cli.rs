@@ -72,6 +72,47 @@ fn smoke_run_is_safe_agreed_and_complete() {
 
 /// Lockstep determinism: the same seed twice gives byte-identical
 /// trajectories (and a different seed a different run).
+/// `etiquette run … | head -1`: the reader goes away after the verdict;
+/// the run still exits 0 with its record on disk, and nothing panics on
+/// the closed stdout.
+#[test]
+fn a_closed_stdout_is_not_a_panic() {
+    use std::io::{BufRead, BufReader, Read};
+    use std::process::{Command, Stdio};
+    let dir = scratch("closed-stdout");
+    let mut child = Command::new(support::BIN)
+        .args([
+            "run",
+            "scenarios/cross-smoke.toml",
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .current_dir(repo())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    let (stdout, mut stderr) = (child.stdout.take().unwrap(), child.stderr.take().unwrap());
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let mut first = String::new();
+        let _ = BufReader::new(stdout).read_line(&mut first);
+        // the pipe's read end closes here, as `head -1`'s does
+        let mut err = String::new();
+        let _ = stderr.read_to_string(&mut err);
+        let _ = tx.send((first, err, child.wait()));
+    });
+    let Ok((first, err, status)) = rx.recv_timeout(RUN_DEADLINE) else {
+        let _ = Command::new("kill").arg("-9").arg(pid.to_string()).status();
+        panic!("the run did not finish within {RUN_DEADLINE:?}");
+    };
+    assert!(first.contains("SAFE and AGREED"), "{first}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(status.unwrap().code(), Some(0), "{err}");
+    assert!(dir.join("summary.json").is_file() && dir.join("report.html").is_file());
+}
+
 #[test]
 fn lockstep_runs_are_reproducible() {
     let (a, b) = (scratch("det-a"), scratch("det-b"));
