@@ -486,12 +486,19 @@ pub async fn run(
             }
             // past every conflict zone
             (_, None) => recover,
-            // no plan yet (first tick): hold speed
-            (None, Some(_)) => 0.0,
+            // no plan yet: the first tick, or the next zone still beyond
+            // the horizon. Its own pace: holding speed instead left a
+            // vehicle that had stopped in a queue there at rest for good
+            // once the queue ahead had gone.
+            (None, Some(_)) => recover,
         };
         if let Some(h) = chain.first() {
             let x = h.member.line.min(h.member.entry) - odom.s;
-            if head.is_none() && have_self {
+            // (beyond the horizon there is no order to have: the vehicle
+            // goes on at its own pace; braking for "no order" there held a
+            // vehicle at rest out of reach of its first zone for good)
+            let in_reach = h.member.at - odom.s <= sensing.horizon_m;
+            if head.is_none() && have_self && in_reach {
                 // no feasible order: stop before the zone if we still can,
                 // where the shield would hold it (the standoff, or else
                 // where it can still be proven stoppable, or else the line)

@@ -21,7 +21,10 @@
 //!   solver needs). The solver's lanes are *files* ([`ConflictPoint::file_of`]):
 //!   a class, split further while its vehicles are still on different
 //!   branches upstream (before a merge that joins them into the class's
-//!   file), since vehicles on two branches can be side by side. Each one's distance is measured to
+//!   file), since vehicles on two branches can be side by side. A vehicle
+//!   still before such a merge is ordered there, by the merge, and not
+//!   here until it has merged (or is committed): the merge fixes the order
+//!   on the whole shared sub-path. Each one's distance is measured to
 //!   its own entry; the solver sees one zone of [`ConflictPoint::half_m`]
 //!   for all, which keeps every entry exact and no occupancy shorter than
 //!   it is.
@@ -330,7 +333,16 @@ fn decide_by(
                 .iter()
                 .any(|&(f, x)| f == file && to_entry >= x);
             let inside = o.s - params.length_m < m.exit - 1e-6;
-            (!stuck && inside && m.at - o.s <= horizon_m).then(|| {
+            // A vehicle still before a merge that joins it into the point's
+            // file is ordered there, by the merge, not here: the merge fixes
+            // the order on the whole shared sub-path (DESIGN). Ordered here
+            // too, two vehicles of one merge were first at the merge and
+            // second here the other way round, each waiting for the other
+            // at a merge chained to a crossing (too close to wait between),
+            // for good. Only a committed one, which can no longer stop
+            // before its line, is ordered here before it has merged.
+            let merged = file.1.is_none() || is_committed(m.line - o.s, o.v.max(0.0), params);
+            (!stuck && merged && inside && m.at - o.s <= horizon_m).then(|| {
                 (
                     Candidate {
                         id: o.id.clone(),

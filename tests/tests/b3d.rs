@@ -1,9 +1,10 @@
 //! The B3D road scenarios as real processes: every file under
-//! `scenarios/b3d/` runs on two seeds, each a world and one agent process
-//! per vehicle over a real zenoh session on loopback.
+//! `scenarios/b3d/`, and the explicit network under `scenarios/explicit/`,
+//! runs on two seeds, each a world and one agent process per vehicle over
+//! a real zenoh session on loopback.
 //!
 //! A CI run is the shipped file with a shorter arrival window
-//! ([`CI_DURATION_S`] instead of its 150–180 s), written to the test's
+//! ([`CI_DURATION_S`] instead of its 120–180 s), written to the test's
 //! scratch directory under the same file name; everything else — network,
 //! flows, sensing, parameters, drain — is the shipped file's. The full
 //! scenarios are the README's table (`scenarios/b3d/table.sh`).
@@ -29,8 +30,11 @@ const SEEDS: [u64; 2] = [1, 2];
 
 /// The shipped scenario `name`, its arrival window cut to
 /// [`CI_DURATION_S`], written into `dir` as `<name>.toml`.
-fn shortened(name: &str, dir: &Path) -> PathBuf {
-    let shipped = repo().join("scenarios/b3d").join(format!("{name}.toml"));
+fn shortened(set: &str, name: &str, dir: &Path) -> PathBuf {
+    let shipped = repo()
+        .join("scenarios")
+        .join(set)
+        .join(format!("{name}.toml"));
     let text = std::fs::read_to_string(&shipped).unwrap();
     let mut found = 0;
     let out: Vec<String> = text
@@ -50,10 +54,11 @@ fn shortened(name: &str, dir: &Path) -> PathBuf {
     path
 }
 
-/// Runs `name` shortened on every seed and checks the verdict.
-fn runs_safe_agreed_and_complete(name: &str) {
-    let base = scratch(&format!("b3d-{name}"));
-    let file = shortened(name, &base);
+/// Runs `scenarios/<set>/<name>.toml` shortened on every seed and checks
+/// the verdict.
+fn runs_safe_agreed_and_complete(set: &str, name: &str) {
+    let base = scratch(&format!("{set}-{name}"));
+    let file = shortened(set, name, &base);
     for seed in SEEDS {
         let dir = base.join(format!("seed{seed}"));
         let d = dir.to_str().unwrap();
@@ -151,7 +156,7 @@ macro_rules! b3d {
         $(
             #[test]
             fn $test() {
-                runs_safe_agreed_and_complete($name);
+                runs_safe_agreed_and_complete("b3d", $name);
             }
         )*
 
@@ -188,4 +193,12 @@ b3d! {
     hwy09_on_ramp => "hwy09",
     hwy10_on_ramp_busier => "hwy10",
     hwy11_steep_on_ramp => "hwy11",
+}
+
+/// The explicit network that ships (`scenarios/explicit/staggered.toml`):
+/// nodes, edges and routes typed in, its six zones found from the
+/// geometry, run like the B3D files.
+#[test]
+fn explicit_staggered_junction() {
+    runs_safe_agreed_and_complete("explicit", "staggered");
 }
