@@ -62,6 +62,7 @@ use etiquette_common::keys::{cell_of, cells_within, Keys};
 use etiquette_common::planner::{self, Approach, PlanKind};
 use etiquette_common::run::{ClockMode, Manifest, RouteZone, RunRoad, PARK_ROOM_M};
 use etiquette_common::shield::{self, Seen};
+use etiquette_common::solver::Method;
 use etiquette_common::wire::{self, Beacon, Command, Message, Odometry};
 use etiquette_common::{Params, VehicleId};
 use sense::Sensor;
@@ -367,6 +368,7 @@ pub async fn run(
                         &p,
                         m.policy,
                         i == 0,
+                        Method::Dp,
                     )
                     .map(|d| (*z, d))
                 })

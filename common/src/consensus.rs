@@ -252,11 +252,23 @@ pub fn decide(
     params: &Params,
     policy: Policy,
 ) -> Option<Decision> {
-    decide_at(me, t, observed, point, horizon_m, params, policy, true)
+    decide_at(
+        me,
+        t,
+        observed,
+        point,
+        horizon_m,
+        params,
+        policy,
+        true,
+        Method::Dp,
+    )
 }
 
 /// [`decide`], computing the runner-up order only if `runner_up` (it costs
-/// one more constrained solve per coupled vehicle and only feeds the audit).
+/// one more constrained solve per coupled vehicle and only feeds the audit),
+/// with the given solver: the DP in production, brute force as the
+/// reference the tests compare it with.
 #[allow(clippy::too_many_arguments)]
 pub fn decide_at(
     me: &VehicleId,
@@ -267,33 +279,7 @@ pub fn decide_at(
     params: &Params,
     policy: Policy,
     runner_up_wanted: bool,
-) -> Option<Decision> {
-    decide_by(
-        Method::Dp,
-        me,
-        t,
-        observed,
-        point,
-        horizon_m,
-        params,
-        policy,
-        runner_up_wanted,
-    )
-}
-
-/// [`decide_at`] with the given solver: the DP in production, brute force
-/// as the reference its tests compare it with.
-#[allow(clippy::too_many_arguments)]
-fn decide_by(
     method: Method,
-    me: &VehicleId,
-    t: f64,
-    observed: &[Observed],
-    point: &ConflictPoint,
-    horizon_m: f64,
-    params: &Params,
-    policy: Policy,
-    runner_up_wanted: bool,
 ) -> Option<Decision> {
     // The solver sees one zone of half-width `half_m` for everyone; each
     // candidate's distance is set so that its entry is its member's own.
@@ -729,7 +715,7 @@ mod tests {
                 for point in &road.points {
                     for me in &observed {
                         let by = |method| {
-                            decide_by(method, &me.id, t, &observed, point, *horizon, params, Policy::LeastAction, true)
+                            decide_at(&me.id, t, &observed, point, *horizon, params, Policy::LeastAction, true, method)
                         };
                         let (dp, bf) = (by(Method::Dp), by(Method::Brute));
                         proptest::prop_assert_eq!(dp, bf, "{} at ({}, {}) for {}", name, point.x, point.y, me.id);
