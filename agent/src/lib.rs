@@ -165,6 +165,10 @@ const REALTIME_LAG_TICKS: u64 = 3;
 const RECOVER_GAIN: f64 = 0.5;
 const RECOVER_ACCEL: f64 = 1.5;
 
+/// An entry speed (m/s) below which a plan that is due now is a crawl, not
+/// a crossing: see "pulling away from the line" in [`run`].
+const CRAWL_MPS: f64 = 0.5;
+
 /// Tracking gains: position (1/s²) and speed (1/s) errors to acceleration.
 const KP: f64 = 1.0;
 const KV: f64 = 2.0;
@@ -516,6 +520,18 @@ pub async fn run(
                 if let Some(xb) = back {
                     u = u.min(-(odom.v * odom.v) / (2.0 * xb.max(0.1)));
                 }
+            }
+        }
+        // Pulling away from the line: from rest within centimetres of it
+        // the fastest reachable entry speed is all but 0, and so is the
+        // crossing speed of the plan (one crossed a zone at 7e-8 m/s, alone
+        // on the road, for good). A vehicle the orders let go now pulls
+        // away gently instead; the others, who predicted that crawl, only
+        // see it out sooner, and the shield below still guards every zone.
+        if let (Some((hp, _, _, false)), Some(h)) = (&head, chain.first()) {
+            let x = h.member.line.min(h.member.entry) - odom.s;
+            if x <= shield::PROVABLE_REST_M && hp.t_in <= p.tick_s && hp.v_in < CRAWL_MPS {
+                u = u.max(RECOVER_ACCEL);
             }
         }
         // Parking: a vehicle that is not about to enter its next zone rests
