@@ -521,27 +521,25 @@ pub async fn run(
                     u = u.min(-(odom.v * odom.v) / (2.0 * xb.max(0.1)));
                 }
             }
-        }
-        // Pulling away from the line: from rest within centimetres of it
-        // the fastest reachable entry speed is all but 0, and so is the
-        // crossing speed of the plan (one crossed a zone at 7e-8 m/s, alone
-        // on the road, for good). A vehicle the orders let go now pulls
-        // away gently instead; the others, who predicted that crawl, only
-        // see it out sooner, and the shield below still guards every zone.
-        if let (Some((hp, _, _, false)), Some(h)) = (&head, chain.first()) {
-            let x = h.member.line.min(h.member.entry) - odom.s;
-            if x <= shield::PROVABLE_REST_M && hp.t_in <= p.tick_s && hp.v_in < CRAWL_MPS {
-                u = u.max(RECOVER_ACCEL);
+            // Pulling away from the line: from rest within centimetres of it
+            // the fastest reachable entry speed is all but 0, and so is the
+            // crossing speed of the plan (one crossed a zone at 7e-8 m/s,
+            // alone on the road, for good). A vehicle the orders let go now
+            // pulls away gently instead; the others, who predicted that
+            // crawl, only see it out sooner, and the shield below still
+            // guards every zone.
+            if let Some((hp, _, _, false)) = &head {
+                if x <= shield::PROVABLE_REST_M && hp.t_in <= p.tick_s && hp.v_in < CRAWL_MPS {
+                    u = u.max(RECOVER_ACCEL);
+                }
             }
-        }
-        // Parking: a vehicle that is not about to enter its next zone rests
-        // no nearer its stop line than `PROVABLE_REST_M`, where the others
-        // can still prove it stoppable. Creeping on into that band on a slow
-        // plan, while the shield happened to allow it, left two vehicles of
-        // different classes at rest within a few centimetres of their lines
-        // of one merge, neither provable to the other: held for good.
-        if let Some(h) = chain.first() {
-            let x = h.member.line.min(h.member.entry) - odom.s;
+            // Parking: a vehicle that is not about to enter its next zone
+            // rests no nearer its stop line than `PROVABLE_REST_M`, where the
+            // others can still prove it stoppable. Creeping on into that
+            // band on a slow plan, while the shield happened to allow it,
+            // left two vehicles of different classes at rest within a few
+            // centimetres of their lines of one merge, neither provable to
+            // the other: held for good.
             let going = decisions.first().is_some_and(|(_, d)| d.me_committed)
                 || (head.is_some()
                     && plan
