@@ -429,7 +429,7 @@ pub fn main_entry() -> ExitCode {
             match rt.block_on(run(opts, ctrl_c())) {
                 Ok(out) => {
                     let s = &out.summary;
-                    let agreed = s.order_agreement.is_none_or(|a| a >= 1.0);
+                    let agreed = s.commit_agreement.is_none_or(|a| a >= 1.0);
                     let safe = s.violations == 0;
                     let verdict = match (safe, agreed) {
                         (true, true) => "SAFE and AGREED",
@@ -442,7 +442,7 @@ pub fn main_entry() -> ExitCode {
                         s.completed,
                         s.violations,
                         s.min_separation_m.map_or("n/a".into(), |m| format!("{m:.2} m")),
-                        s.order_agreement.map_or("n/a".into(), |a| format!("{a:.3}")),
+                        s.commit_agreement.map_or("n/a".into(), |a| format!("{a:.3}")),
                         s.throughput_veh_h,
                         s.mean_delay_s,
                         s.mean_batch_length,

@@ -10,13 +10,17 @@
 //! - [`bus`]: bus arguments to a `zenoh::Config`, in one place.
 //! - [`run`]: `etiquette run`, the launcher.
 //! - [`summary`]: merging the run record into `summary.json`.
+//! - [`agreement`]: agreement per tick, from the agents' audits.
+//! - [`outcome`]: how a run ended, in words and as an exit code.
 //! - [`solve`]: `etiquette solve`, the least-action order of one snapshot.
 //! - [`report`]: `etiquette report`, a run or a sweep as one HTML page.
 //! - [`mcap_export`]: a run record as an MCAP file for Foxglove.
 
+pub mod agreement;
 pub mod bus;
 pub mod cli;
 pub mod mcap_export;
+pub mod outcome;
 pub mod report;
 pub mod run;
 pub mod solve;

@@ -24,9 +24,20 @@ pub struct Summary {
     /// Fraction of commit decisions (one per vehicle and conflict zone)
     /// that agreed with every other agent's at that zone and with the
     /// realized crossing order there; `null` when none was made.
-    pub order_agreement: Option<f64>,
+    pub commit_agreement: Option<f64>,
     /// Commit decisions judged.
     pub decisions: usize,
+    /// Agreeing pair-ticks over all pair-ticks ([`crate::agreement`]);
+    /// `null` when no two agents ever held orders naming each other.
+    pub pairwise_agreement: Option<f64>,
+    /// Pair-ticks judged.
+    pub pair_ticks: u64,
+    /// Agreeing (tick, zone) groups over all groups; `null` when none.
+    pub group_agreement: Option<f64>,
+    /// Every disagreement episode.
+    pub disagreement_episodes: Vec<crate::agreement::Episode>,
+    /// How the run ended ([`crate::outcome`]).
+    pub outcome: crate::outcome::Outcome,
     /// Vehicles that left the network, per hour of simulated time.
     pub throughput_veh_h: f64,
     /// Delay (s) at the end of the route against the vehicle's free pace
@@ -87,7 +98,7 @@ pub struct PointSummary {
     /// Mean run length of consecutive crossings from the same class.
     pub mean_batch_length: f64,
     /// Agreement of the commit decisions made there; `null` if none.
-    pub order_agreement: Option<f64>,
+    pub commit_agreement: Option<f64>,
     /// Commit decisions made there.
     pub decisions: usize,
 }
@@ -414,7 +425,7 @@ pub fn summarize(
                 merge: z.merge,
                 crossings: n,
                 mean_batch_length: if r > 0 { n as f64 / r as f64 } else { 0.0 },
-                order_agreement: (!mine.is_empty())
+                commit_agreement: (!mine.is_empty())
                     .then(|| mine.iter().filter(|&&a| a).count() as f64 / mine.len() as f64),
                 decisions: mine.len(),
             }
@@ -475,8 +486,13 @@ pub fn summarize(
         completed: world["completed"].as_u64().unwrap_or(0) as usize,
         violations: world["violations"].as_u64().unwrap_or(0),
         min_separation_m: world["min_separation_m"].as_f64(),
-        order_agreement: (!decisions.is_empty()).then(|| agreeing as f64 / decisions.len() as f64),
+        commit_agreement: (!decisions.is_empty()).then(|| agreeing as f64 / decisions.len() as f64),
         decisions: decisions.len(),
+        pairwise_agreement: None,
+        pair_ticks: 0,
+        group_agreement: None,
+        disagreement_episodes: Vec::new(),
+        outcome: crate::outcome::Outcome::Ok,
         throughput_veh_h: if sim_s > 0.0 {
             done.len() as f64 / sim_s * 3600.0
         } else {

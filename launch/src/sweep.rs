@@ -136,7 +136,7 @@ pub async fn sweep(
                     Ok(s) => format!(
                         "drop {drop} delay {delay} seed {seed}: {} violations, agreement {}, {:.0} veh/h",
                         s.violations,
-                        s.order_agreement.map_or("n/a".into(), |a| format!("{a:.3}")),
+                        s.commit_agreement.map_or("n/a".into(), |a| format!("{a:.3}")),
                         s.throughput_veh_h
                     ),
                     Err(e) => format!("drop {drop} delay {delay} seed {seed}: FAILED: {e}"),
@@ -223,7 +223,7 @@ fn to_csv(cells: &[Cell]) -> String {
                     s.lost.len(),
                     s.blocked.len(),
                     s.violations,
-                    opt(s.order_agreement),
+                    opt(s.commit_agreement),
                     s.decisions,
                     s.throughput_veh_h,
                     s.mean_delay_s,
@@ -284,7 +284,7 @@ fn to_markdown(opts: &SweepOptions, cells: &[Cell]) -> String {
                 ok.iter().map(|s| f(s)).sum::<f64>() / ok.len() as f64
             }
         };
-        let agree: Vec<f64> = ok.iter().filter_map(|s| s.order_agreement).collect();
+        let agree: Vec<f64> = ok.iter().filter_map(|s| s.commit_agreement).collect();
         let agree_mean = if agree.is_empty() {
             "n/a".to_owned()
         } else {
