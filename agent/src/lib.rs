@@ -61,9 +61,10 @@ use etiquette_common::consensus::{decide_at, Decision, Observed, COMMIT_WITHIN_S
 use etiquette_common::keys::{cell_of, cells_within, Keys};
 use etiquette_common::planner::{self, Approach, PlanKind};
 use etiquette_common::run::{ClockMode, Manifest, RouteZone, RunRoad, PARK_ROOM_M};
-use etiquette_common::shield::{self, Seen};
+use etiquette_common::shield;
 use etiquette_common::solver::Method;
-use etiquette_common::wire::{self, Beacon, Command, Message, Odometry};
+use etiquette_common::turns::{Binding, Turns, BIND_MARK_M};
+use etiquette_common::wire::{self, Beacon, Command, Message};
 use etiquette_common::{Params, VehicleId};
 use sense::Sensor;
 use serde_json::json;
@@ -72,6 +73,7 @@ use zenoh::pubsub::Subscriber;
 use zenoh::qos::CongestionControl;
 use zenoh::Session;
 
+pub mod guard;
 pub mod sense;
 
 /// The agent's configuration.
@@ -168,6 +170,15 @@ const RECOVER_ACCEL: f64 = 1.5;
 /// An entry speed (m/s) below which a plan that is due now is a crawl, not
 /// a crossing: see "pulling away from the line" in [`run`].
 const CRAWL_MPS: f64 = 0.5;
+
+/// Ticks of a standoff of staleness (a vehicle at a zone ahead unproven
+/// only for the age of its beacon) after which a slow vehicle creeps up to
+/// its line's binding mark, to be bound by its turn there
+/// ([`etiquette_common::turns`]).
+const STALE_TICKS: u64 = 5;
+
+/// How hard (m/s²) a vehicle creeps up to its binding mark.
+const CREEP_ACCEL: f64 = 0.5;
 
 /// Tracking gains: position (1/s²) and speed (1/s) errors to acceleration.
 const KP: f64 = 1.0;
@@ -274,6 +285,20 @@ pub async fn run(
     // whether the shield held the vehicle back on the last tick
     let mut held_back = false;
     let mut own_last: Option<Beacon> = None;
+    let turns = Turns::new(&road);
+    let mut binding = Binding::default();
+    // consecutive ticks on which the shield found a standoff of staleness
+    let mut stale_for: u64 = 0;
+    let guard = guard::Shield {
+        me: &me,
+        road: &road,
+        turns: &turns,
+        lag: match m.mode {
+            ClockMode::Lockstep => 1,
+            ClockMode::Realtime => REALTIME_LAG_TICKS,
+        },
+        p: &p,
+    };
     let mut plan: Option<Tracked> = None;
     let dt = p.tick_s;
     let mut shutdown = std::pin::pin!(shutdown);
@@ -546,8 +571,20 @@ pub async fn run(
                         .as_ref()
                         .is_some_and(|tr| tr.t_in_abs - t <= COMMIT_WITHIN_S));
 
+            // A standoff of staleness: creep up to the binding mark, to be
+            // bound by its turn there (the parking hold below stops it
+            // at the mark, the shield after it at every line).
+            if stale_for >= STALE_TICKS && !going && x > BIND_MARK_M + 0.05 {
+                u = u.max(CREEP_ACCEL);
+            }
             if x > 0.0 && !going {
-                let back = x - (shield::PROVABLE_REST_M - shield::STOP_MARGIN_M);
+                // (one that chose to be bound parks at its mark instead)
+                let rest = if stale_for >= STALE_TICKS {
+                    BIND_MARK_M
+                } else {
+                    shield::PROVABLE_REST_M
+                };
+                let back = x - (rest - shield::STOP_MARGIN_M);
                 if let Some(parked) = shield::hold(back, odom.v, u, &p) {
                     u = u.min(parked);
                 }
@@ -555,53 +592,25 @@ pub async fn run(
         }
         // the shield, at every zone still ahead: give up the last chance to
         // stop before its line only when every vehicle of another class
-        // there is proven out or proven stoppable
-        let lag = match m.mode {
-            ClockMode::Lockstep => 1,
-            ClockMode::Realtime => REALTIME_LAG_TICKS,
-        };
-        let mut holding = false;
-        for z in next.map_or(&[][..], |i| &my_zones[i..]) {
-            let pt = &road.points[z.zone];
-            let others: Vec<(&VehicleId, Seen)> = known
-                .iter()
-                .filter(|kn| kn.beacon.id != me)
-                .filter_map(|kn| {
-                    let om = pt.member(kn.beacon.route as usize)?;
-                    let seen = Seen {
-                        line_m: om.line,
-                        exit_m: om.exit,
-                        s: kn.beacon.s,
-                        v: kn.beacon.v,
-                        ticks: (k + lag).saturating_sub(kn.beacon.k),
-                    };
-                    (om.class != z.member.class).then_some((&kn.beacon.id, seen))
-                })
-                .collect();
-            let seen: Vec<Seen> = others.iter().map(|(_, s)| *s).collect();
-            if !shield::may_commit(&seen, blind, &p) {
-                let x = z.member.line - odom.s;
-                if let Some(held) = shield::hold_back(x, odom.v, u, &p) {
-                    if held < u - 1e-12 {
-                        if !held_back && !holding {
-                            // what the shield did, where, and about whom
-                            let unproven: Vec<&VehicleId> = others
-                                .iter()
-                                .filter(|(_, s)| !(s.out(&p) || s.proven_stoppable(&p)))
-                                .map(|(id, _)| *id)
-                                .collect();
-                            writeln!(
-                                faults_out,
-                                "{}",
-                                json!({"k": k, "t": t, "event": "shield", "action": "hold",
-                                       "id": me, "point": z.zone, "blind": blind, "unproven": unproven})
-                            )?;
-                        }
-                        holding = true;
-                    }
-                    u = held;
-                }
-            }
+        // there is proven out or proven stoppable — and, where it has
+        // waited at that line, only in its turn
+        binding.publish(k, odom.s, &my_zones);
+        let ahead = next.map_or(&[][..], |i| &my_zones[i..]);
+        let to_mark = stale_for >= STALE_TICKS && odom.v < CRAWL_MPS;
+        let shielded = guard.apply(k, &odom, u, ahead, &known, blind, &binding, to_mark);
+        stale_for = if shielded.stale { stale_for + 1 } else { 0 };
+        u = shielded.u;
+        let holds = shielded.holds;
+        let holding = !holds.is_empty();
+        if let (false, Some(h)) = (held_back, holds.first()) {
+            // what the shield did, where, and about whom
+            writeln!(
+                faults_out,
+                "{}",
+                json!({"k": k, "t": t, "event": "shield", "action": "hold",
+                       "id": me, "point": h.zone, "blind": blind, "unproven": h.unproven,
+                       "out_of_turn": h.out_of_turn})
+            )?;
         }
         if holding {
             shield_ticks += 1;
@@ -614,7 +623,7 @@ pub async fn run(
             )?;
         }
         held_back = holding;
-        u = u.min(follow_guard(&odom, u, &p));
+        u = u.min(guard::follow_guard(&odom, u, &p));
         let u = u.clamp(-p.b_max_mps2, p.a_max_mps2);
         // 4. beacon, then command
         let pose = path.pose_at(odom.s);
@@ -684,21 +693,6 @@ fn peak_rss_kb() -> Option<u64> {
         .find_map(|l| l.strip_prefix("VmHWM:"))
         .and_then(|v| v.split_whitespace().next())
         .and_then(|v| v.parse().ok())
-}
-
-/// The largest acceleration `≤ u` (m/s²) that keeps this vehicle able to
-/// stop, at `b_max`, `gap_min` behind the point where the vehicle ahead
-/// would stop at `b_max`. The vehicle ahead is what the range sensor sees:
-/// exact and fresh, also when that vehicle's beacons are lost (a stale
-/// beacon would only be more cautious, but a vehicle that was never heard,
-/// or has left without its last beacon arriving, would be missed or
-/// haunt the lane).
-fn follow_guard(odom: &Odometry, u: f64, p: &Params) -> f64 {
-    let Some(lead) = odom.lead else {
-        return f64::INFINITY;
-    };
-    let room = lead.gap_m + lead.v * lead.v / (2.0 * p.b_max_mps2) - p.gap_min_m;
-    shield::hold(room + shield::STOP_MARGIN_M, odom.v, u, p).unwrap_or(-p.b_max_mps2)
 }
 
 async fn resubscribe(

@@ -24,6 +24,7 @@ use etiquette_common::faults::{BurstState, Fate, Faults};
 use etiquette_common::keys::Keys;
 use etiquette_common::road::Route;
 use etiquette_common::run::{ClockMode, Manifest};
+use etiquette_common::turns::STILL_M;
 use etiquette_common::wire::{self, Beacon, Message};
 use etiquette_common::{Params, VehicleId};
 use serde_json::{json, Value};
@@ -69,6 +70,10 @@ pub struct Known {
     pub beacon: Beacon,
     /// Ticks from that stamp to the snapshot tick (`k − 1`): 0 when fresh.
     pub age: u64,
+    /// The earliest stamp of a delivered beacon of it at most
+    /// [`STILL_M`] behind this one: it has stood still since (speed is
+    /// never negative), as far as this agent heard.
+    pub still_since: u64,
 }
 
 /// The agent's senses. Shared between the subscribers' callbacks and the
@@ -92,6 +97,9 @@ pub struct Sensor {
     bursts: BTreeMap<VehicleId, BurstState>,
     held: Vec<(Due, Beacon)>,
     heard: BTreeMap<VehicleId, BTreeMap<u64, Beacon>>,
+    /// Per sender, the `(stamp, s)` of its delivered beacons within
+    /// [`STILL_M`] of the furthest one: how long it has stood still.
+    still: BTreeMap<VehicleId, BTreeMap<u64, f64>>,
     /// Latest tick at which any beacon (one's own echo included) was
     /// delivered.
     last_delivery: Option<u64>,
@@ -127,6 +135,7 @@ impl Sensor {
             bursts: BTreeMap::new(),
             held: Vec::new(),
             heard: BTreeMap::new(),
+            still: BTreeMap::new(),
             last_delivery: None,
             rejected: BTreeMap::new(),
             received: 0,
@@ -328,6 +337,16 @@ impl Sensor {
                 self.reject("duplicate", &id);
                 continue;
             }
+            let still = self.still.entry(b.id.clone()).or_default();
+            still.insert(b.k, b.s);
+            // s never decreases with the stamp: the latest is the furthest
+            let furthest = still.last_key_value().map_or(b.s, |(_, &s)| s.max(b.s));
+            while still
+                .first_key_value()
+                .is_some_and(|(_, &s)| furthest - s > STILL_M)
+            {
+                still.pop_first();
+            }
             mine.insert(b.k, b);
             while mine.len() > KEEP {
                 mine.pop_first();
@@ -365,9 +384,21 @@ impl Sensor {
                 if leaving && bk < snap {
                     return None;
                 }
+                // within STILL_M of this beacon and no later than it: since
+                // s never decreases, it stood still from the earliest
+                let still_since = self
+                    .still
+                    .get(&b.id)
+                    .and_then(|st| {
+                        st.range(..=bk)
+                            .find(|(_, &s)| b.s - s <= STILL_M)
+                            .map(|(&k1, _)| k1)
+                    })
+                    .unwrap_or(bk);
                 Some(Known {
                     beacon: b.clone(),
                     age: snap - bk,
+                    still_since,
                 })
             })
             .collect()

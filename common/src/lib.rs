@@ -18,6 +18,8 @@
 //! - [`run`]: the run manifest and the road every process derives from it.
 //! - [`shield`]: the safety shield: when a vehicle may become unable to
 //!   stop before a conflict zone.
+//! - [`turns`]: turns by the clock, for vehicles that have waited at their
+//!   stop line: what resolves a standoff the shield cannot prove.
 //! - [`separation`]: vehicle footprints and the ε-separation check.
 //! - [`faults`]: the fault model of the beacon channel, seeded per link.
 //! - [`dynamics`]: the double integrator and its exact per-tick step.
@@ -51,6 +53,7 @@ pub mod snapshot;
 pub mod solver;
 pub mod templates;
 pub mod trajectory;
+pub mod turns;
 pub mod wire;
 
 pub use id::VehicleId;

@@ -57,6 +57,7 @@
 //! those beacons are lost.
 
 use crate::dynamics::{step, VehicleState};
+use crate::turns::Turns;
 use crate::Params;
 
 /// How far before the zone entry (m) a stoppable vehicle can come to rest.
@@ -123,6 +124,25 @@ pub struct Seen {
     pub v: f64,
     /// Ticks from that stamp to the moment being judged.
     pub ticks: u64,
+    /// Whether its beacons show it bound by its turn at this zone's line
+    /// ([`crate::turns`]) from the stamp on, and its colour there.
+    pub bound: Option<Bound>,
+    /// Its place in its route's queue: its route and when it entered the
+    /// network. Vehicles of one route enter one after the other and never
+    /// overtake (car-following on the range sensor), so the one that
+    /// entered earlier is ahead; `None` when not known.
+    pub queue: Option<(usize, f64)>,
+}
+
+/// A vehicle bound by its turn at a zone, as its beacons show it: it stood
+/// still for [`crate::turns::BIND_TICKS`] before the zone's line, which was
+/// the next on its route, by the stamp of the beacon judged.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Bound {
+    /// Its turn colour at the zone.
+    pub colour: usize,
+    /// The stamp of the beacon judged.
+    pub stamp: u64,
 }
 
 impl Seen {
@@ -136,12 +156,56 @@ impl Seen {
         let (s, v) = fastest(self.s, self.v, self.ticks, p);
         stoppable(self.line_m - s, v, p)
     }
+
+    /// Bound by its turn, stoppable at the stamp, and with no tick of its
+    /// turn from the stamp to the judged moment: it is still stoppable
+    /// then, however old the beacon ([`crate::turns`], "The proof it
+    /// adds").
+    pub fn proven_by_turn(&self, turns: &Turns, p: &Params) -> bool {
+        self.bound.is_some_and(|b| {
+            stoppable(self.line_m - self.s, self.v, p)
+                && !turns.any_turn(b.stamp, b.stamp + self.ticks, b.colour)
+        })
+    }
+
+    /// Proven out, or proven stoppable by either proof.
+    pub fn proven(&self, turns: &Turns, p: &Params) -> bool {
+        self.out(p) || self.proven_stoppable(p) || self.proven_by_turn(turns, p)
+    }
+}
+
+/// Which of `others` are proven out or stoppable: by their own beacons
+/// ([`Seen::proven`]), or as followers — behind a vehicle of their own
+/// route that is proven stoppable at the zone (not out). A follower keeps
+/// itself able to stop behind the point where its leader would stop at
+/// `b_max` (car-following on the range sensor), and that point is before
+/// the leader's line, which is the follower's line too (one route): so the
+/// follower is stoppable whenever its leader is. Without this, a queue
+/// behind a vehicle waiting at its line is unprovable from stale beacons
+/// (at rest 5 m back, from a beacon 1.6 s old), and holds the other road
+/// for as long as it stands.
+pub fn proofs(others: &[Seen], turns: &Turns, p: &Params) -> Vec<bool> {
+    let own: Vec<bool> = others.iter().map(|o| o.proven(turns, p)).collect();
+    others
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            own[i]
+                || f.queue.is_some_and(|(route, entered)| {
+                    others.iter().enumerate().any(|(j, h)| {
+                        own[j]
+                            && !h.out(p)
+                            && h.queue.is_some_and(|(r, e)| r == route && e < entered)
+                    })
+                })
+        })
+        .collect()
 }
 
 /// Whether a vehicle may become unstoppable, given the vehicles on the
 /// other routes through the zone (see the module documentation).
-pub fn may_commit(others: &[Seen], blind: bool, p: &Params) -> bool {
-    !blind && others.iter().all(|o| o.out(p) || o.proven_stoppable(p))
+pub fn may_commit(others: &[Seen], blind: bool, turns: &Turns, p: &Params) -> bool {
+    !blind && proofs(others, turns, p).into_iter().all(|x| x)
 }
 
 /// The largest acceleration `≤ u` that leaves a vehicle `x` m before the
@@ -178,6 +242,7 @@ pub fn hold(x: f64, v: f64, u: f64, p: &Params) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::turns::TURN_TICKS;
     use proptest::prelude::*;
 
     /// Where a vehicle `x` m before its line at `v` m/s, held back every
@@ -205,6 +270,8 @@ mod tests {
             s: 0.0,
             v,
             ticks: 2,
+            bound: None,
+            queue: None,
         };
         assert!(seen.proven_stoppable(&p));
     }
@@ -212,6 +279,7 @@ mod tests {
     #[test]
     fn a_stopped_car_at_the_line_does_not_block_the_other_road() {
         let p = Params::default();
+        let none = Turns::with_colours(2);
         // 1 m before the entry, at rest, beacon two ticks old
         let j = Seen {
             line_m: 20.0 - p.zone_half_m,
@@ -219,20 +287,25 @@ mod tests {
             s: 20.0 - p.zone_half_m - 1.0,
             v: 0.0,
             ticks: 2,
+            bound: None,
+            queue: None,
         };
         assert!(j.proven_stoppable(&p));
-        assert!(may_commit(&[j], false, &p));
-        assert!(!may_commit(&[j], true, &p), "a blind vehicle never commits");
+        assert!(may_commit(&[j], false, &none, &p));
+        assert!(
+            !may_commit(&[j], true, &none, &p),
+            "a blind vehicle never commits"
+        );
         // the same car, heard long ago, could be anywhere by now
         let stale = Seen { ticks: 40, ..j };
-        assert!(!may_commit(&[stale], false, &p));
+        assert!(!may_commit(&[stale], false, &none, &p));
         // one that has left the zone never blocks again
         let gone = Seen {
             s: 20.0 + p.zone_half_m + p.length_m,
             ticks: 1000,
             ..j
         };
-        assert!(may_commit(&[gone], false, &p));
+        assert!(may_commit(&[gone], false, &none, &p));
     }
 
     #[test]
@@ -252,6 +325,8 @@ mod tests {
             s: 0.0,
             v,
             ticks: 2,
+            bound: None,
+            queue: None,
         };
         assert!(seen.proven_stoppable(&p));
         // at the line itself it could not be
@@ -262,7 +337,104 @@ mod tests {
         assert!(!at_line.proven_stoppable(&p));
     }
 
+    #[test]
+    fn a_waiting_vehicle_heard_late_is_proven_by_its_turn() {
+        let p = Params::default();
+        let turns = Turns::with_colours(2);
+        // at rest 2 m before its line, bound since the stamp, colour 1,
+        // heard 3 s late: no flat-out proof, but no turn of colour 1 from
+        // the stamp to the judged moment (its turns are the second block
+        // of every cycle)
+        let j = Seen {
+            line_m: 20.0,
+            exit_m: 30.0,
+            s: 18.0,
+            v: 0.0,
+            ticks: TURN_TICKS - 3,
+            bound: Some(Bound {
+                colour: 1,
+                stamp: 2,
+            }),
+            queue: Some((0, 3.0)),
+        };
+        assert!(!j.proven_stoppable(&p));
+        assert!(j.proven_by_turn(&turns, &p));
+        assert!(may_commit(&[j], false, &turns, &p));
+        // its turn came in between: it may have gone
+        let later = Seen {
+            ticks: TURN_TICKS - 2,
+            ..j
+        };
+        assert!(!later.proven_by_turn(&turns, &p));
+        // not bound: nothing to conclude
+        let free = Seen { bound: None, ..j };
+        assert!(!free.proven_by_turn(&turns, &p));
+        // past its line it was not stoppable at the stamp
+        let past = Seen { s: 20.5, ..j };
+        assert!(!past.proven_by_turn(&turns, &p));
+        // its follower at rest 5 m back, as stale: proven behind it, and
+        // only behind a leader of its own route that is proven
+        let follower = Seen {
+            s: 13.0,
+            bound: None,
+            queue: Some((0, 5.0)),
+            ..j
+        };
+        assert!(!follower.proven(&turns, &p));
+        assert_eq!(proofs(&[j, follower], &turns, &p), vec![true, true]);
+        let elsewhere = Seen {
+            queue: Some((1, 5.0)),
+            ..follower
+        };
+        assert_eq!(proofs(&[j, elsewhere], &turns, &p), vec![true, false]);
+        let ahead = Seen {
+            queue: Some((0, 1.0)),
+            ..follower
+        };
+        assert_eq!(proofs(&[j, ahead], &turns, &p), vec![true, false]);
+        assert_eq!(proofs(&[later, follower], &turns, &p), vec![false, false]);
+    }
+
     proptest! {
+        /// The soundness of the turn proof: a bound vehicle that obeys its
+        /// turns — gives up stoppability only in them, otherwise holds —
+        /// is stoppable at every moment the proof names, whatever it
+        /// would rather do.
+        #[test]
+        fn proven_by_turn_is_sound(
+            x in 0.3f64..20.0,
+            stamp in 0u64..300,
+            colour in 0usize..3,
+            wants in prop::collection::vec(-6.0f64..3.5, 1..120),
+        ) {
+            let p = Params::default();
+            let turns = Turns::with_colours(3);
+            let (mut x, mut v) = (x, 0.0);
+            for (i, &u) in wants.iter().enumerate() {
+                let k = stamp + i as u64;
+                // the vehicle's own rule at decision tick k
+                let u = if turns.in_turn(k, colour) {
+                    u
+                } else {
+                    hold(x, v, u, &p).unwrap_or(u)
+                };
+                let st = step(VehicleState { s: 0.0, v, a: 0.0 }, u, p.tick_s, &p);
+                x -= st.s;
+                v = st.v;
+                // judged at the moment k + 1 from the beacon at `stamp`,
+                // which showed it at rest before its line
+                let proof = Seen {
+                    line_m: 0.0, exit_m: 1.0, s: -1.0, v: 0.0,
+                    ticks: i as u64 + 1,
+                    bound: Some(Bound { colour, stamp }),
+                    queue: None,
+                };
+                if proof.proven_by_turn(&turns, &p) {
+                    prop_assert!(stoppable(x, v, &p), "k={k} x={x} v={v}");
+                }
+            }
+        }
+
         /// Holding keeps a stoppable vehicle stoppable, tick after tick.
         #[test]
         fn hold_keeps_the_vehicle_stoppable(x in 0.3f64..60.0, v in 0.0f64..8.0, u in -6.0f64..3.5) {
@@ -287,7 +459,7 @@ mod tests {
             us in prop::collection::vec(-6.0f64..3.5, 1..30),
         ) {
             let p = Params::default();
-            let seen = Seen { line_m: x, exit_m: x + 2.0 * p.zone_half_m, s: 0.0, v, ticks: us.len() as u64 };
+            let seen = Seen { line_m: x, exit_m: x + 2.0 * p.zone_half_m, s: 0.0, v, ticks: us.len() as u64, bound: None, queue: None };
             if seen.proven_stoppable(&p) {
                 let mut st = VehicleState { s: 0.0, v, a: 0.0 };
                 for &u in &us {

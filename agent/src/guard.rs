@@ -1,0 +1,140 @@
+//! The guards on an agent's command, after its plan: the shield at every
+//! zone still ahead (with the turns of [`etiquette_common::turns`]) and
+//! car-following on the range sensor.
+
+use etiquette_common::run::{RouteZone, RunRoad};
+use etiquette_common::shield::{self, Bound, Seen};
+use etiquette_common::turns::{in_band, next_line, Binding, Turns, BIND_MARK_M, BIND_TICKS};
+use etiquette_common::wire::Odometry;
+use etiquette_common::{Params, VehicleId};
+
+use crate::sense::Known;
+
+/// What the shield needs to know of the road and the run, fixed for it.
+#[derive(Debug)]
+pub struct Shield<'a> {
+    /// This vehicle.
+    pub me: &'a VehicleId,
+    /// The road.
+    pub road: &'a RunRoad,
+    /// The turns of its zones.
+    pub turns: &'a Turns,
+    /// Ticks a command may lag behind the tick it was computed for (1 in
+    /// lockstep): the moment judged is `k + lag`.
+    pub lag: u64,
+    /// The parameters.
+    pub p: &'a Params,
+}
+
+/// Why the shield held a vehicle back at a zone.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Hold {
+    /// The zone.
+    pub zone: usize,
+    /// Vehicles of another class there that it could prove neither out nor
+    /// stoppable.
+    pub unproven: Vec<VehicleId>,
+    /// Whether its own turn held it: it is bound at the zone's line and
+    /// the tick is not in its turn.
+    pub out_of_turn: bool,
+}
+
+/// What the shield found this tick.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Shielded {
+    /// The command.
+    pub u: f64,
+    /// Where it held the vehicle back, first zone first.
+    pub holds: Vec<Hold>,
+    /// Whether some vehicle of another class at a zone ahead was stoppable
+    /// at its stamp but is unproven only for the age of that beacon: the
+    /// sign of a standoff that staleness, not a crossing, makes.
+    pub stale: bool,
+}
+
+impl Shield<'_> {
+    /// How `kn` is seen at `zone` (when it is of another class than this
+    /// vehicle's `class` there), judged at the moment `k + lag`.
+    fn seen(&self, zone: usize, class: usize, kn: &Known, k: u64) -> Option<Seen> {
+        let route = kn.beacon.route as usize;
+        let om = self.road.points[zone].member(route)?;
+        if om.class == class {
+            return None;
+        }
+        let stamp = kn.beacon.k;
+        // bound there once it stood still for BIND_TICKS before the
+        // zone's line, the next line on its route
+        let waiting = stamp >= kn.still_since + BIND_TICKS
+            && in_band(om.line, kn.beacon.s)
+            && next_line(self.road.zones_on(route), kn.beacon.s)
+                .is_some_and(|l| (l - om.line).abs() < 1e-9);
+        Some(Seen {
+            line_m: om.line,
+            exit_m: om.exit,
+            s: kn.beacon.s,
+            v: kn.beacon.v,
+            ticks: (k + self.lag).saturating_sub(stamp),
+            bound: waiting.then(|| Bound {
+                colour: self.turns.colour(zone, om.class),
+                stamp,
+            }),
+            queue: Some((route, kn.beacon.entered_at)),
+        })
+    }
+
+    /// The command `u` bounded by the shield at every zone in `ahead`:
+    /// the vehicle gives up its last chance to stop before a zone's line
+    /// only when every vehicle of another class there is proven out or
+    /// stoppable, and, where it is bound by its turn, only in its turn.
+    /// Held, it waits at the standoff — or, when `to_mark`, creeps up to
+    /// [`BIND_MARK_M`] to be bound there.
+    #[allow(clippy::too_many_arguments)]
+    pub fn apply(
+        &self,
+        k: u64,
+        odom: &Odometry,
+        mut u: f64,
+        ahead: &[RouteZone],
+        known: &[Known],
+        blind: bool,
+        binding: &Binding,
+        to_mark: bool,
+    ) -> Shielded {
+        let p = self.p;
+        let mut holds = Vec::new();
+        let mut stale = false;
+        for z in ahead {
+            let others: Vec<(&VehicleId, Seen)> = known
+                .iter()
+                .filter(|kn| kn.beacon.id != *self.me)
+                .filter_map(|kn| Some((&kn.beacon.id, self.seen(z.zone, z.member.class, kn, k)?)))
+                .collect();
+            let seen: Vec<Seen> = others.iter().map(|(_, s)| *s).collect();
+            stale |= seen.iter().any(|o| {
+                !o.proven(self.turns, p)
+                    && Seen {
+                        ticks: self.lag + 1,
+                        ..*o
+                    }
+                    .proven_stoppable(p)
+            });
+            let colour = self.turns.colour(z.zone, z.member.class);
+            let out_of_turn = binding.bound_at(z.member.line) && !self.turns.in_turn(k, colour);
+            Shielded { u, holds, stale }
+    }
+}
+
+/// The largest acceleration `≤ u` (m/s²) that keeps this vehicle able to
+/// stop, at `b_max`, `gap_min` behind the point where the vehicle ahead
+/// would stop at `b_max`. The vehicle ahead is what the range sensor sees:
+/// exact and fresh, also when that vehicle's beacons are lost (a stale
+/// beacon would only be more cautious, but a vehicle that was never heard,
+/// or has left without its last beacon arriving, would be missed or
+/// haunt the lane).
+pub fn follow_guard(odom: &Odometry, u: f64, p: &Params) -> f64 {
+    let Some(lead) = odom.lead else {
+        return f64::INFINITY;
+    };
+    let room = lead.gap_m + lead.v * lead.v / (2.0 * p.b_max_mps2) - p.gap_min_m;
+    shield::hold(room + shield::STOP_MARGIN_M, odom.v, u, p).unwrap_or(-p.b_max_mps2)
+}

@@ -1,0 +1,363 @@
+//! Turns: when a vehicle that has waited at its stop line may give up its
+//! last chance to stop there — the rule that resolves a standoff the
+//! shield cannot prove its way out of.
+//!
+//! The shield ([`crate::shield`]) lets a vehicle become unstoppable at a
+//! zone only when every vehicle of another class there is proven out or
+//! proven stoppable, "proven" meaning: from its last beacon, however old,
+//! assuming it accelerated flat out since. Two vehicles resting at their
+//! lines can prove each other stoppable only from beacons younger than
+//! about 8 ticks (the 2 m standoff; more room would not fit a 20 m arm at
+//! 3 s of staleness). When every beacon arrives older, neither can ever
+//! prove the other, and both wait for good (issue 11: at a delay of 12
+//! ticks not one vehicle left cross-paper).
+//!
+//! **The rule.** A vehicle is *bound* at its next stop line once it has
+//! *waited* there: it has moved at most [`STILL_M`] over the last
+//! [`BIND_TICKS`] ticks (as its published beacons show), within
+//! [`BIND_BAND_M`] before that line. No vehicle stops there but by choice:
+//! order-parked vehicles rest 0.5 m back, held ones 2 m back. A vehicle
+//! chooses to when it has found, for a while, a vehicle of another class
+//! there that it could prove stoppable from a fresh beacon but not from
+//! the one it has — staleness, not a crossing — and then creeps up to
+//! [`BIND_MARK_M`].
+//! From then until it passes the line, it may give up stoppability at the
+//! zones of that line only at ticks of its *turn*. Turns come from the
+//! world's clock, the one thing every process knows alike (ticks are never
+//! lost, delayed or forged by the fault model): the tick axis is cut into
+//! blocks of [`TURN_TICKS`], and block `b` belongs to colour
+//! `b mod colours`. Each (zone, class) of the road has a colour, chosen once
+//! from the geometry so that the classes of one zone differ and the zones
+//! of one stop line (a chain) agree ([`Turns::new`]).
+//!
+//! **The proof it adds.** Vehicle `j` is *proven stoppable by its turn* at
+//! a moment `m` when two of its beacons, stamped `k1 ≤ k2 − BIND_TICKS`,
+//! put it at most [`STILL_M`] apart before the zone's line (which is the
+//! next line on its route), and no tick of `j`'s turn lies in `[k2, m]`.
+//! Sound: speed is never negative, so `j` moved at most [`STILL_M`] over
+//! `[k2 − BIND_TICKS, k2]` and was bound at `k2`; it was at rest before its
+//! line, so stoppable, at `k2`; bound, it gave up stoppability at no tick
+//! of `[k2, m]`; so it is stoppable at `m`. Nothing in it depends on what
+//! `j` heard, and nothing is sent: the binding is read off `j`'s motion and
+//! the turn off the clock. The shield's safety argument goes through
+//! unchanged, since it needs only that every proof is sound
+//! (`ARCHITECTURE.md`, "Safety").
+//!
+//! **Why it ends a standoff.** Two bound vehicles of different colours:
+//! in the turn of `i`, once a beacon of `j` stamped after `j`'s last turn
+//! has reached `i`, `i` proves `j` and goes; `j` sees `i` out later and
+//! goes in its own turn. That needs a beacon younger than the turn itself,
+//! so a delay of up to about [`TURN_TICKS`] ticks; lost beacons only wait
+//! for the next turn. A vehicle that is not bound is not restricted, so
+//! the rule costs nothing where beacons are fresh and nobody waits, and
+//! at most a turn's wait (a cycle of `colours · TURN_TICKS`) to a vehicle
+//! that has waited at its line.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use crate::run::{RouteZone, RunRoad};
+
+/// Ticks a vehicle must have stood still before its next stop line to be
+/// bound by its turn there: 2 s at 0.1 s a tick, longer than a vehicle at
+/// a line ordinarily pauses before pulling away.
+pub const BIND_TICKS: u64 = 10;
+
+/// How far (m) a vehicle may creep over [`BIND_TICKS`] and still count as
+/// standing still: far more than the creep of a vehicle the shield holds
+/// (µm), far less than any vehicle that is driving covers.
+pub const STILL_M: f64 = 0.05;
+
+/// A vehicle counts as waiting at its line only at rest within this far
+/// (m) of it: nearer than any vehicle parks by its order
+/// ([`crate::shield::PROVABLE_REST_M`], 0.5 m) or is held by the shield
+/// (the 2 m standoff). A vehicle is bound there when it chose to be, by
+/// creeping up to [`BIND_MARK_M`], or when the shield held it too late to
+/// rest further back — and there, nobody could prove it stoppable from a
+/// beacon two ticks old, so without the turn it would block for good.
+pub const BIND_BAND_M: f64 = 0.45;
+
+/// Where (m before its line) a vehicle that chose to be bound comes to
+/// rest: inside [`BIND_BAND_M`], and still stoppable.
+pub const BIND_MARK_M: f64 = 0.3;
+
+/// Ticks of one block of the turn cycle: 5 s. A bound vehicle can be proven
+/// by a beacon stamped in its own block's gap only if that beacon reaches
+/// the other within the other's block, so this bounds the staleness the
+/// rule resolves (the goal is 20 ticks of delay plus 10 of jitter).
+pub const TURN_TICKS: u64 = 40;
+
+/// The colours of a road's (zone, class) pairs and the turn cycle.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Turns {
+    colour: BTreeMap<(usize, usize), usize>,
+    colours: usize,
+}
+
+/// Union–find over node indices.
+fn root(parent: &mut [usize], mut a: usize) -> usize {
+    while parent[a] != a {
+        parent[a] = parent[parent[a]];
+        a = parent[a];
+    }
+    a
+}
+
+impl Turns {
+    /// Colours every (zone, class) of `road`: the zones that share a stop
+    /// line on some route take one colour (a vehicle bound there gives up
+    /// stoppability at all of them at once), and the classes of one zone
+    /// take different colours wherever that is possible (greedy, in index
+    /// order, so every process finds the same colours). Where it is not —
+    /// one line's zones meeting a class of their own chain's zone — the
+    /// two share a turn: still safe, only not resolved by turns.
+    pub fn new(road: &RunRoad) -> Self {
+        let nodes: Vec<(usize, usize)> = road
+            .points
+            .iter()
+            .enumerate()
+            .flat_map(|(z, pt)| pt.members.iter().map(move |m| (z, m.class)))
+            .collect::<BTreeSet<_>>()
+            .into_iter()
+            .collect();
+        let index: BTreeMap<(usize, usize), usize> =
+            nodes.iter().enumerate().map(|(i, &n)| (n, i)).collect();
+        let mut parent: Vec<usize> = (0..nodes.len()).collect();
+        for zones in &road.stops {
+            for pair in zones.windows(2) {
+                let (a, b) = (&pair[0], &pair[1]);
+                if (a.member.line - b.member.line).abs() < 1e-9 {
+                    let (ia, ib) = (
+                        index[&(a.zone, a.member.class)],
+                        index[&(b.zone, b.member.class)],
+                    );
+                    let (ra, rb) = (root(&mut parent, ia), root(&mut parent, ib));
+                    parent[ra.max(rb)] = ra.min(rb);
+                }
+            }
+        }
+        let roots: Vec<usize> = (0..nodes.len()).map(|i| root(&mut parent, i)).collect();
+        let mut adjacent: BTreeMap<usize, BTreeSet<usize>> = BTreeMap::new();
+        for (z, pt) in road.points.iter().enumerate() {
+            for a in &pt.members {
+                for b in &pt.members {
+                    let (ra, rb) = (roots[index[&(z, a.class)]], roots[index[&(z, b.class)]]);
+                    if a.class != b.class && ra != rb {
+                        adjacent.entry(ra).or_default().insert(rb);
+                    }
+                }
+            }
+        }
+        let mut of_root: BTreeMap<usize, usize> = BTreeMap::new();
+        for &r in roots.iter().collect::<BTreeSet<_>>() {
+            let taken: BTreeSet<usize> = adjacent
+                .get(&r)
+                .into_iter()
+                .flatten()
+                .filter_map(|n| of_root.get(n).copied())
+                .collect();
+            let c = (0..).find(|c| !taken.contains(c)).unwrap_or(0);
+            of_root.insert(r, c);
+        }
+        let colour: BTreeMap<(usize, usize), usize> = nodes
+            .iter()
+            .enumerate()
+            .map(|(i, &n)| (n, of_root[&roots[i]]))
+            .collect();
+        let colours = colour.values().max().map_or(1, |c| c + 1);
+        Self { colour, colours }
+    }
+
+    /// A cycle of `colours` colours and no road: every pair has colour 0
+    /// (for tests of the turn arithmetic).
+    pub fn with_colours(colours: usize) -> Self {
+        Self {
+            colour: BTreeMap::new(),
+            colours: colours.max(1),
+        }
+    }
+
+    /// The colour of `class` at `zone` (0 for a pair the road does not
+    /// have).
+    pub fn colour(&self, zone: usize, class: usize) -> usize {
+        self.colour.get(&(zone, class)).copied().unwrap_or(0)
+    }
+
+    /// How many colours the cycle has.
+    pub fn colours(&self) -> usize {
+        self.colours
+    }
+
+    /// Whether tick `k` is in the turn of `colour`.
+    pub fn in_turn(&self, k: u64, colour: usize) -> bool {
+        (k / TURN_TICKS) % self.colours as u64 == colour as u64
+    }
+
+    /// Whether any tick of `[from, to]` is in the turn of `colour`.
+    pub fn any_turn(&self, from: u64, to: u64, colour: usize) -> bool {
+        if to < from {
+            return false;
+        }
+        let n = self.colours as u64;
+        if (to / TURN_TICKS) - (from / TURN_TICKS) + 1 >= n {
+            return true;
+        }
+        (from / TURN_TICKS..=to / TURN_TICKS).any(|b| b % n == colour as u64)
+    }
+}
+
+/// The stop line (m of route distance) a vehicle at `s` on a route with
+/// `zones` waits at next: the nearest line ahead of it.
+pub fn next_line(zones: &[RouteZone], s: f64) -> Option<f64> {
+    zones
+        .iter()
+        .map(|z| z.member.line)
+        .filter(|&l| l > s)
+        .reduce(f64::min)
+}
+
+/// Whether a vehicle at `s`, before its next stop line at `line`, stands
+/// where waiting binds it ([`BIND_BAND_M`]).
+pub fn in_band(line: f64, s: f64) -> bool {
+    let x = line - s;
+    x > 0.0 && x <= BIND_BAND_M
+}
+
+/// A vehicle's own binding, tracked from the beacons it published.
+#[derive(Clone, Debug, Default)]
+pub struct Binding {
+    /// Its published `(tick, s)` within [`STILL_M`] of the latest.
+    still: std::collections::VecDeque<(u64, f64)>,
+    /// The stop lines (m) it is bound at.
+    lines: Vec<f64>,
+}
+
+impl Binding {
+    /// Records the beacon it publishes at tick `k` from `s` on a route with
+    /// `zones`; returns whether it is now bound at the line of zone `line`.
+    /// A vehicle is bound at its next line from the first tick at which it
+    /// has stood still there for [`BIND_TICKS`], until it passes that line.
+    pub fn publish(&mut self, k: u64, s: f64, zones: &[RouteZone]) {
+        self.still.push_back((k, s));
+        while self.still.front().is_some_and(|&(_, s0)| s - s0 > STILL_M) {
+            self.still.pop_front();
+        }
+        self.lines.retain(|&l| l > s);
+        if let (Some(&(k1, _)), Some(line)) = (self.still.front(), next_line(zones, s)) {
+            if k1 + BIND_TICKS <= k
+                && in_band(line, s)
+                && !self.lines.iter().any(|&l| (l - line).abs() < 1e-9)
+            {
+                self.lines.push(line);
+            }
+        }
+    }
+
+    /// Whether it is bound at the stop line `line` (m).
+    pub fn bound_at(&self, line: f64) -> bool {
+        self.lines.iter().any(|&l| (l - line).abs() < 1e-9)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::Scenario;
+
+    fn road(text: &str) -> RunRoad {
+        RunRoad::new(&Scenario::parse_toml(text, "test").expect("scenario")).expect("road")
+    }
+
+    const CROSS: &str = include_str!("../../scenarios/cross-paper.toml");
+
+    #[test]
+    fn the_two_roads_of_a_cross_take_turns() {
+        let r = road(CROSS);
+        let t = Turns::new(&r);
+        assert_eq!(t.colours(), 2);
+        let pt = &r.points[0];
+        let cs: BTreeSet<usize> = pt.members.iter().map(|m| t.colour(0, m.class)).collect();
+        assert_eq!(cs.len(), 2, "{t:?}");
+        // blocks alternate
+        assert!(t.in_turn(0, 0) && !t.in_turn(0, 1));
+        assert!(t.in_turn(TURN_TICKS, 1) && !t.in_turn(TURN_TICKS, 0));
+        assert!(t.in_turn(2 * TURN_TICKS + 3, 0));
+        assert!(!t.any_turn(TURN_TICKS, 2 * TURN_TICKS - 1, 0));
+        assert!(t.any_turn(TURN_TICKS, 2 * TURN_TICKS, 0));
+        assert!(!t.any_turn(5, 4, 0), "an empty range has no turn");
+    }
+
+    #[test]
+    fn every_b3d_road_colours_each_zone_apart_and_each_line_alike() {
+        macro_rules! b3d {
+            ($($n:literal),*) => { [$(($n, include_str!(concat!("../../scenarios/b3d/", $n, ".toml")))),*] };
+        }
+        for (name, text) in b3d!(
+            "jnc00", "jnc01", "jnc02", "jnc03", "jnc04", "jnc05", "jnc06", "jnc07", "hwy06",
+            "hwy07", "hwy08", "hwy09", "hwy10", "hwy11"
+        ) {
+            let r = road(text);
+            let t = Turns::new(&r);
+            // one line's zones share a colour
+            for zones in &r.stops {
+                for pair in zones.windows(2) {
+                    if (pair[0].member.line - pair[1].member.line).abs() < 1e-9 {
+                        assert_eq!(
+                            t.colour(pair[0].zone, pair[0].member.class),
+                            t.colour(pair[1].zone, pair[1].member.class),
+                            "{name}"
+                        );
+                    }
+                }
+            }
+            // the classes of a zone differ, counted where they can
+            let mut apart = 0;
+            let mut pairs = 0;
+            for (z, pt) in r.points.iter().enumerate() {
+                let classes: BTreeSet<usize> = pt.members.iter().map(|m| m.class).collect();
+                for &a in &classes {
+                    for &b in classes.iter().filter(|&&b| b > a) {
+                        pairs += 1;
+                        apart += usize::from(t.colour(z, a) != t.colour(z, b));
+                    }
+                }
+            }
+            assert!(
+                pairs == 0 || apart * 10 >= pairs * 9,
+                "{name}: {apart} of {pairs} class pairs apart, {} colours",
+                t.colours()
+            );
+        }
+    }
+
+    #[test]
+    fn a_vehicle_is_bound_once_it_has_stood_still_at_its_line() {
+        let r = road(CROSS);
+        let zones = r.zones_on(0);
+        let line = zones[0].member.line;
+        let mut b = Binding::default();
+        // approaching: never bound
+        let s = line - 2.0;
+        for k in 0..40u64 {
+            b.publish(k, s * k as f64 / 40.0, zones);
+            assert!(!b.bound_at(line));
+        }
+        // standing 2 m before the line, at the standoff: not bound
+        for k in 40..80 {
+            b.publish(k, s, zones);
+            assert!(!b.bound_at(line), "{k}");
+        }
+        // creeping up to the mark, then standing there
+        let mark = line - BIND_MARK_M;
+        for k in 80..80 + BIND_TICKS {
+            b.publish(k, mark, zones);
+            assert!(!b.bound_at(line), "{k}");
+        }
+        b.publish(80 + BIND_TICKS, mark + 0.01, zones);
+        assert!(b.bound_at(line));
+        // creeping on keeps the binding; passing the line ends it
+        b.publish(81 + BIND_TICKS, line - 0.1, zones);
+        assert!(b.bound_at(line));
+        b.publish(82 + BIND_TICKS, line + 0.1, zones);
+        assert!(!b.bound_at(line));
+    }
+}
