@@ -120,7 +120,33 @@ impl Shield<'_> {
             });
             let colour = self.turns.colour(z.zone, z.member.class);
             let out_of_turn = binding.bound_at(z.member.line) && !self.turns.in_turn(k, colour);
-            Shielded { u, holds, stale }
+            if !out_of_turn && shield::may_commit(&seen, blind, self.turns, p) {
+                continue;
+            }
+            let x = z.member.line - odom.s;
+            let held = if to_mark {
+                shield::hold(x - (BIND_MARK_M - shield::STOP_MARGIN_M), odom.v, u, p)
+                    .or_else(|| shield::hold_back(x, odom.v, u, p))
+            } else {
+                shield::hold_back(x, odom.v, u, p)
+            };
+            if let Some(held) = held {
+                if held < u - 1e-12 {
+                    holds.push(Hold {
+                        zone: z.zone,
+                        unproven: others
+                            .iter()
+                            .zip(shield::proofs(&seen, self.turns, p))
+                            .filter(|(_, proven)| !proven)
+                            .map(|((id, _), _)| (*id).clone())
+                            .collect(),
+                        out_of_turn,
+                    });
+                }
+                u = held;
+            }
+        }
+        Shielded { u, holds, stale }
     }
 }
 
