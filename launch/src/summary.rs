@@ -192,6 +192,28 @@ fn is_audit(f: &Path) -> bool {
             .is_some_and(|s| !s.contains('.'))
 }
 
+/// Every agent's decision audit in `agents_dir` (none when it is absent),
+/// by vehicle id, in id order. A line that is not JSON is an error naming
+/// the file.
+fn read_audits(agents_dir: &Path) -> Result<Vec<(String, Vec<Value>)>, String> {
+    let Ok(rd) = std::fs::read_dir(agents_dir) else {
+        return Ok(Vec::new());
+    };
+    let mut files: Vec<_> = rd
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|f| is_audit(f))
+        .collect();
+    files.sort();
+    files
+        .into_iter()
+        .map(|f| {
+            let me = f.file_stem().and_then(|s| s.to_str()).unwrap_or("");
+            Ok((me.to_owned(), read_jsonl(&f)?))
+        })
+        .collect()
+}
+
 /// What the agents recorded besides their decisions: injected faults and
 /// the shield's holds and releases (`agents/<id>.faults.jsonl`, moved into
 /// `events.jsonl` in tick order) and
@@ -351,30 +373,18 @@ pub fn summarize(
     }
     // Agreement of commit decisions: each vehicle's first commit at each
     // point.
+    let audits = read_audits(&run_dir.join("agents"))?;
     let mut decisions: Vec<(String, u64, Vec<String>)> = Vec::new();
-    let agents_dir = run_dir.join("agents");
-    if let Ok(rd) = std::fs::read_dir(&agents_dir) {
-        let mut files: Vec<_> = rd
-            .filter_map(Result::ok)
-            .map(|e| e.path())
-            .filter(|f| is_audit(f))
-            .collect();
-        files.sort();
-        for f in files {
-            let me = f
-                .file_stem()
-                .and_then(|s| s.to_str())
-                .unwrap_or("")
-                .to_owned();
-            let mut seen = std::collections::BTreeSet::new();
-            for line in read_jsonl(&f)? {
-                let pt = line.get("point").and_then(Value::as_u64).unwrap_or(0);
-                if line.get("commit").and_then(Value::as_bool) == Some(true) && seen.insert(pt) {
-                    decisions.push((me.clone(), pt, strings(&line["order"])));
-                }
+    for (me, lines) in &audits {
+        let mut seen = std::collections::BTreeSet::new();
+        for line in lines {
+            let pt = line.get("point").and_then(Value::as_u64).unwrap_or(0);
+            if line.get("commit").and_then(Value::as_bool) == Some(true) && seen.insert(pt) {
+                decisions.push((me.clone(), pt, strings(&line["order"])));
             }
         }
     }
+    let per_tick = crate::agreement::measure(&audits, &events, m.scenario.params.tick_s);
     let pos = |o: &[String], id: &str| o.iter().position(|x| x == id);
     let agrees = |(me, pt, order): &(String, u64, Vec<String>)| {
         let Some(pm) = pos(order, me) else {
@@ -448,6 +458,10 @@ pub fn summarize(
         .map(|a| a.id.to_string())
         .collect();
     let mut extra = extra;
+    extra.insert("groups".into(), per_tick.groups.into());
+    if per_tick.skipped > 0 {
+        extra.insert("audit_lines_skipped".into(), per_tick.skipped.into());
+    }
     extra.insert("faults_injected".into(), counts.faults.into());
     extra.insert("shield_ticks".into(), counts.shield_ticks.into());
     if counts.agent_ticks > 0 {
@@ -488,10 +502,10 @@ pub fn summarize(
         min_separation_m: world["min_separation_m"].as_f64(),
         commit_agreement: (!decisions.is_empty()).then(|| agreeing as f64 / decisions.len() as f64),
         decisions: decisions.len(),
-        pairwise_agreement: None,
-        pair_ticks: 0,
-        group_agreement: None,
-        disagreement_episodes: Vec::new(),
+        pairwise_agreement: per_tick.pairwise,
+        pair_ticks: per_tick.pair_ticks,
+        group_agreement: per_tick.group,
+        disagreement_episodes: per_tick.episodes,
         outcome: crate::outcome::Outcome::Ok,
         throughput_veh_h: if sim_s > 0.0 {
             done.len() as f64 / sim_s * 3600.0

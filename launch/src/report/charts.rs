@@ -77,6 +77,20 @@ pub fn timeline(rec: &RunRecord) -> String {
             crossings.entry(id).or_default().push((e.t, point));
         }
     }
+    // Disagreement episodes first, under the vehicles' marks.
+    let episodes = episodes(rec);
+    let tick_s = rec.manifest.scenario.params.tick_s;
+    for ep in episodes.iter().filter(|e| e.point < points as u64) {
+        c.bar(
+            ep.first_t,
+            ep.last_t + tick_s,
+            track(ep.point),
+            half + 3.0,
+            ALARM,
+            "episode",
+            &ep.describe(),
+        );
+    }
     let mut per_approach: BTreeMap<usize, usize> = BTreeMap::new();
     for a in &rec.manifest.demand {
         let id = a.id.as_str();
@@ -140,6 +154,9 @@ pub fn timeline(rec: &RunRecord) -> String {
             &format!("{} ({n} vehicles)", rec.approaches[ap]),
         );
     }
+    if !episodes.is_empty() {
+        c.legend(ALARM, &format!("disagreement episode ({})", episodes.len()));
+    }
     if rec
         .manifest
         .demand
@@ -149,6 +166,79 @@ pub fn timeline(rec: &RunRecord) -> String {
         c.legend("#999999", "never entered (queued at the end)");
     }
     c.finish()
+}
+
+/// One disagreement episode as the summary records it
+/// (`disagreement_episodes`, [`crate::agreement::Episode`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct EpisodeMark {
+    /// The conflict point.
+    pub point: u64,
+    /// The pair.
+    pub a: String,
+    /// The pair.
+    pub b: String,
+    /// First disagreeing tick's time (s).
+    pub first_t: f64,
+    /// Last disagreeing tick's time (s).
+    pub last_t: f64,
+    /// What `a` believed at the first tick.
+    pub a_order: Vec<String>,
+    /// What `b` believed at the first tick.
+    pub b_order: Vec<String>,
+}
+
+impl EpisodeMark {
+    /// The tooltip: the pair, the point, the time and the two beliefs.
+    pub fn describe(&self) -> String {
+        let order = |o: &[String]| o.join(" → ");
+        format!(
+            "{} and {} disagreed at point {} from {:.1} s to {:.1} s: {} believed {}; {} believed {}",
+            self.a,
+            self.b,
+            self.point,
+            self.first_t,
+            self.last_t,
+            self.a,
+            order(&self.a_order),
+            self.b,
+            order(&self.b_order)
+        )
+    }
+}
+
+/// The record's disagreement episodes (none in records older than them);
+/// an entry without a point or times is left out.
+pub fn episodes(rec: &RunRecord) -> Vec<EpisodeMark> {
+    use serde_json::Value;
+    let strings = |v: Option<&Value>| -> Vec<String> {
+        v.and_then(Value::as_array)
+            .map(|a| {
+                a.iter()
+                    .filter_map(Value::as_str)
+                    .map(str::to_owned)
+                    .collect()
+            })
+            .unwrap_or_default()
+    };
+    rec.summary
+        .get("disagreement_episodes")
+        .and_then(Value::as_array)
+        .into_iter()
+        .flatten()
+        .filter_map(|e| {
+            let text = |k: &str| e.get(k).and_then(Value::as_str).unwrap_or("?").to_owned();
+            Some(EpisodeMark {
+                point: e.get("point")?.as_u64()?,
+                a: text("a"),
+                b: text("b"),
+                first_t: e.get("first_t")?.as_f64()?,
+                last_t: e.get("last_t")?.as_f64()?,
+                a_order: strings(e.get("a_order")),
+                b_order: strings(e.get("b_order")),
+            })
+        })
+        .collect()
 }
 
 /// A time–space diagram of approach `ap`: each vehicle's front distance to

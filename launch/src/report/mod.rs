@@ -177,16 +177,28 @@ fn kv_table(id: &str, caption: &str, rows: &[(String, Value)]) -> String {
     s
 }
 
+/// The commit agreement of a summary: `commit_agreement`, or in records
+/// written before it was renamed, `order_agreement`.
+pub(crate) fn commit_agreement(summary: &serde_json::Map<String, Value>) -> Option<f64> {
+    summary
+        .get("commit_agreement")
+        .or_else(|| summary.get("order_agreement"))
+        .and_then(Value::as_f64)
+}
+
 /// The verdict line, as `etiquette run` prints it, and whether it is good.
+/// Agreement is the per-tick pairwise figure where the record has it (the
+/// commit figure in records older than it).
 fn verdict(summary: &serde_json::Map<String, Value>) -> (&'static str, bool) {
     let violations = summary
         .get("violations")
         .and_then(Value::as_u64)
         .unwrap_or(0);
-    let agreed = summary
-        .get("order_agreement")
-        .and_then(Value::as_f64)
-        .is_none_or(|a| a >= 1.0);
+    let agreement = match summary.get("pairwise_agreement") {
+        Some(v) => v.as_f64(),
+        None => commit_agreement(summary),
+    };
+    let agreed = agreement.is_none_or(|a| a >= 1.0);
     match (violations == 0, agreed) {
         (true, true) => ("SAFE and AGREED", true),
         (true, false) => ("SAFE, but agents DISAGREED", false),
@@ -206,18 +218,32 @@ fn per_approach(h: &mut String, rec: &RunRecord, chart: fn(&RunRecord, usize) ->
 /// One line of the figures a reader looks for first, under the verdict.
 fn key_figures(rec: &RunRecord) -> String {
     let get = |k: &str| rec.summary.get(k).cloned().unwrap_or(Value::Null);
-    let num = |k: &str, unit: &str, decimals: usize| match get(k).as_f64() {
+    let fmt = |x: Option<f64>, unit: &str, decimals: usize| match x {
         Some(x) => format!("{x:.decimals$}{unit}"),
         None => "n/a".into(),
     };
+    let num = |k: &str, unit: &str, decimals: usize| fmt(get(k).as_f64(), unit, decimals);
+    // Records older than the per-tick figures have none of them.
+    let per_tick = if rec.summary.contains_key("pairwise_agreement") {
+        let episodes = get("disagreement_episodes").as_array().map_or(0, Vec::len);
+        format!(
+            r#" · pairwise agreement <span id="pairwise-agreement">{}</span> ({} pair-ticks) · group agreement <span id="group-agreement">{}</span> · <span id="episodes">{episodes}</span> disagreement episode{}"#,
+            num("pairwise_agreement", "", 4),
+            get("pair_ticks"),
+            num("group_agreement", "", 4),
+            if episodes == 1 { "" } else { "s" },
+        )
+    } else {
+        String::new()
+    };
     format!(
-        r#"<p class="figures" id="figures">{} vehicles, {} completed · {} violations · min separation {} · order agreement {} · throughput {} · mean delay {} · seed {} · {} s simulated</p>
+        r#"<p class="figures" id="figures">{} vehicles, {} completed · {} violations · min separation {}{per_tick} · commit agreement {} · throughput {} · mean delay {} · seed {} · {} s simulated</p>
 "#,
         get("vehicles"),
         get("completed"),
         get("violations"),
         num("min_separation_m", " m", 2),
-        num("order_agreement", "", 3),
+        fmt(commit_agreement(&rec.summary), "", 3),
         num("throughput_veh_h", " veh/h", 0),
         num("mean_delay_s", " s", 1),
         rec.manifest.seed,
@@ -306,7 +332,7 @@ pub fn render(rec: &RunRecord) -> Result<String, ReportError> {
     );
     let _ = writeln!(
         h,
-        r#"<section id="timeline-section"><h2>Crossing timeline</h2><p class="caption">Top: when each vehicle entered the network. Below: when it entered the conflict zone, one track per conflict point where the road has several. One mark per vehicle and crossing, coloured by approach; a faint line joins a vehicle's network entry to its first crossing, so overtaking in the order and the alternating batches show at a glance. Hover a mark for its vehicle.</p>{}</section>"#,
+        r#"<section id="timeline-section"><h2>Crossing timeline</h2><p class="caption">Top: when each vehicle entered the network. Below: when it entered the conflict zone, one track per conflict point where the road has several. One mark per vehicle and crossing, coloured by approach; a faint line joins a vehicle's network entry to its first crossing, so overtaking in the order and the alternating batches show at a glance. A red bar on a point's track is a disagreement episode: two agents whose current orders there put each other the other way round, from its first to its last tick. Hover a mark for its vehicle, a bar for the pair and what each believed.</p>{}</section>"#,
         charts::timeline(rec)
     );
     h.push_str(r#"<section id="time-space-section"><h2>Time–space diagrams</h2><p class="caption">Per approach: each vehicle's front distance to its route's first conflict point against time (positive before it); the band is the conflict zone (the front between d − z and d + z + L). A flat line is a vehicle waiting.</p>"#);

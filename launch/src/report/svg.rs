@@ -271,6 +271,33 @@ impl Chart {
         );
     }
 
+    /// A bar from data `x0` to `x1` centred on data `y`, `half_px` above
+    /// and below, with a class (its test hook) and a tooltip; at least 3 px
+    /// wide, so that a one-tick bar can still be hovered.
+    #[allow(clippy::too_many_arguments)] // each is one property of the bar
+    pub fn bar(
+        &mut self,
+        x0: f64,
+        x1: f64,
+        y: f64,
+        half_px: f64,
+        fill: &str,
+        class: &str,
+        title: &str,
+    ) {
+        let (l, r) = (self.px(x0.min(x1)), self.px(x0.max(x1)));
+        let w = (r - l).max(3.0);
+        let _ = write!(
+            self.body,
+            r#"<rect class="{}" x="{:.1}" y="{:.1}" width="{w:.1}" height="{:.1}" fill="{fill}" fill-opacity="0.55"><title>{}</title></rect>"#,
+            esc(class),
+            (l + r - w) / 2.0,
+            self.py(y) - half_px,
+            2.0 * half_px,
+            esc(title)
+        );
+    }
+
     /// A dot at data `(x, y)` with a tooltip.
     pub fn dot(&mut self, x: f64, y: f64, r: f64, colour: &str, title: &str) {
         let _ = write!(
