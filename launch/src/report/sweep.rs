@@ -1,12 +1,17 @@
 //! `sweep.html`: a fault sweep's grid as heat maps.
 //!
 //! `sweep.csv` has one row per cell and seed, with at least the columns
-//! `drop`, `delay`, `seed`, `violations`, `order_agreement`,
-//! `throughput_veh_h`, `mean_delay_s` and `min_separation_m` (found by name;
-//! others are ignored). Each `(drop, delay)` cell aggregates its seeds:
-//! violations are summed, the minimum separation is the least, the rest are
-//! means. An empty, `null`, `NaN` or `n/a` metric is a missing value (say a
-//! run without decisions has no agreement) and is left out of the cell.
+//! `drop`, `delay`, `seed`, `violations`, `commit_agreement` (named
+//! `order_agreement` in sweeps written before it was renamed),
+//! `throughput_veh_h`, `mean_delay_s` and `min_separation_m`, and
+//! optionally `pairwise_agreement`, `group_agreement` and
+//! `disagreement_episodes` (all found by name; others are ignored; a sweep
+//! without an optional column has no map of it). Each `(drop, delay)` cell
+//! aggregates its seeds: violations and episodes are summed, the minimum
+//! separation is the least, the rest are means, and the per-tick agreements
+//! also show their least seed. An empty, `null`, `NaN` or `n/a` metric is a
+//! missing value (say a run without decisions has no agreement) and is left
+//! out of the cell.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -24,10 +29,20 @@ pub struct SweepRow {
     pub delay: f64,
     /// The run's seed.
     pub seed: u64,
-    /// The metrics, in [`METRICS`] order; `None` where missing.
-    pub metrics: [Option<f64>; 5],
+    /// The metrics, in [`METRICS`] order; `None` where missing (or where
+    /// the file has no such column).
+    pub metrics: [Option<f64>; METRICS.len()],
     /// The run failed: the optional `error` column is not empty.
     pub failed: bool,
+}
+
+/// A parsed `sweep.csv`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Sweep {
+    /// Its rows, in file order.
+    pub rows: Vec<SweepRow>,
+    /// Which of [`METRICS`] the file has a column for.
+    pub columns: [bool; METRICS.len()],
 }
 
 /// The fields of one CSV line: commas separate, double quotes enclose a
@@ -63,40 +78,87 @@ enum Combine {
     Sum,
     Mean,
     Min,
+    /// The mean, with the least seed shown beside it.
+    MeanAndMin,
 }
 
-/// The heat maps: column, title, how seeds combine, decimals shown.
-const METRICS: [(&str, &str, Combine, usize); 5] = [
-    (
-        "violations",
-        "separation violations (pair-ticks, summed over seeds)",
-        Combine::Sum,
-        0,
-    ),
-    (
-        "order_agreement",
-        "order agreement (mean over seeds)",
-        Combine::Mean,
-        3,
-    ),
-    (
-        "throughput_veh_h",
-        "throughput (veh/h, mean over seeds)",
-        Combine::Mean,
-        0,
-    ),
-    (
-        "mean_delay_s",
-        "mean delay (s, mean over seeds)",
-        Combine::Mean,
-        1,
-    ),
-    (
-        "min_separation_m",
-        "minimum separation (m, least over seeds)",
-        Combine::Min,
-        2,
-    ),
+/// One metric of the sweep.
+struct Metric {
+    /// Its column; the first of these names the file has.
+    columns: &'static [&'static str],
+    /// Its heat map's title; `None`: no map, the table only.
+    title: Option<&'static str>,
+    combine: Combine,
+    decimals: usize,
+    /// A sweep without it is malformed.
+    required: bool,
+}
+
+impl Metric {
+    /// Its name: its column's current name, the heat map's id.
+    fn name(&self) -> &'static str {
+        self.columns[0]
+    }
+}
+
+/// The metrics: the heat maps, and the columns of the cells' table.
+const METRICS: [Metric; 8] = [
+    Metric {
+        columns: &["violations"],
+        title: Some("separation violations (pair-ticks, summed over seeds)"),
+        combine: Combine::Sum,
+        decimals: 0,
+        required: true,
+    },
+    Metric {
+        columns: &["pairwise_agreement"],
+        title: Some("pairwise agreement per tick (mean over seeds; least seed below)"),
+        combine: Combine::MeanAndMin,
+        decimals: 4,
+        required: false,
+    },
+    Metric {
+        columns: &["group_agreement"],
+        title: Some("group agreement per tick (mean over seeds; least seed below)"),
+        combine: Combine::MeanAndMin,
+        decimals: 4,
+        required: false,
+    },
+    Metric {
+        columns: &["disagreement_episodes"],
+        title: None,
+        combine: Combine::Sum,
+        decimals: 0,
+        required: false,
+    },
+    Metric {
+        columns: &["commit_agreement", "order_agreement"],
+        title: Some("commit agreement (mean over seeds)"),
+        combine: Combine::Mean,
+        decimals: 3,
+        required: true,
+    },
+    Metric {
+        columns: &["throughput_veh_h"],
+        title: Some("throughput (veh/h, mean over seeds)"),
+        combine: Combine::Mean,
+        decimals: 0,
+        required: true,
+    },
+    Metric {
+        columns: &["mean_delay_s"],
+        title: Some("mean delay (s, mean over seeds)"),
+        combine: Combine::Mean,
+        decimals: 1,
+        required: true,
+    },
+    Metric {
+        columns: &["min_separation_m"],
+        title: Some("minimum separation (m, least over seeds)"),
+        combine: Combine::Min,
+        decimals: 2,
+        required: true,
+    },
 ];
 
 fn malformed(path: &Path, line: usize, message: String) -> ReportError {
@@ -108,26 +170,29 @@ fn malformed(path: &Path, line: usize, message: String) -> ReportError {
 }
 
 /// Parses `sweep.csv` text; `path` names it in errors.
-pub fn parse_sweep(text: &str, path: &Path) -> Result<Vec<SweepRow>, ReportError> {
+pub fn parse_sweep(text: &str, path: &Path) -> Result<Sweep, ReportError> {
     let mut lines = text.lines().enumerate();
     let header: Vec<String> = match lines.next() {
         Some((_, h)) => csv_fields(h).map_err(|e| malformed(path, 1, e.into()))?,
         None => return Err(malformed(path, 1, "empty file: no header".into())),
     };
-    let find = |name: &str| {
-        header.iter().position(|h| h == name).ok_or_else(|| {
-            malformed(
-                path,
-                1,
-                format!("header lacks column `{name}` (has {})", header.join(",")),
-            )
-        })
+    let lacks = |name: &str| {
+        malformed(
+            path,
+            1,
+            format!("header lacks column `{name}` (has {})", header.join(",")),
+        )
     };
+    let column = |name: &str| header.iter().position(|h| h == name);
+    let find = |name: &str| column(name).ok_or_else(|| lacks(name));
     let (c_drop, c_delay, c_seed) = (find("drop")?, find("delay")?, find("seed")?);
-    let c_error = header.iter().position(|h| h == "error");
-    let mut c_metrics = [0usize; METRICS.len()];
-    for (c, (name, ..)) in c_metrics.iter_mut().zip(METRICS) {
-        *c = find(name)?;
+    let c_error = column("error");
+    let mut c_metrics = [None; METRICS.len()];
+    for (c, m) in c_metrics.iter_mut().zip(&METRICS) {
+        *c = m.columns.iter().find_map(|name| column(name));
+        if c.is_none() && m.required {
+            return Err(lacks(m.name()));
+        }
     }
     let mut rows = Vec::new();
     for (i, line) in lines {
@@ -166,7 +231,8 @@ pub fn parse_sweep(text: &str, path: &Path) -> Result<Vec<SweepRow>, ReportError
             )
         })?;
         let mut metrics = [None; METRICS.len()];
-        for (m, &c) in metrics.iter_mut().zip(&c_metrics) {
+        for (m, c) in metrics.iter_mut().zip(&c_metrics) {
+            let Some(c) = *c else { continue };
             let v = cells[c].as_str();
             *m = if v.is_empty()
                 || ["null", "nan", "n/a", "none"].contains(&v.to_ascii_lowercase().as_str())
@@ -184,7 +250,10 @@ pub fn parse_sweep(text: &str, path: &Path) -> Result<Vec<SweepRow>, ReportError
             failed: c_error.is_some_and(|c| !cells[c].is_empty()),
         });
     }
-    Ok(rows)
+    Ok(Sweep {
+        rows,
+        columns: c_metrics.map(|c| c.is_some()),
+    })
 }
 
 /// Sorted distinct values, compared exactly.
@@ -201,6 +270,8 @@ struct Cell {
     seeds: usize,
     failed: usize,
     values: [Option<f64>; METRICS.len()],
+    /// The least seed's value, for [`Combine::MeanAndMin`] metrics.
+    least: [Option<f64>; METRICS.len()],
 }
 
 fn aggregate(rows: &[SweepRow]) -> BTreeMap<(u64, u64), Cell> {
@@ -215,18 +286,23 @@ fn aggregate(rows: &[SweepRow]) -> BTreeMap<(u64, u64), Cell> {
             let mut cell = Cell {
                 seeds: rs.len(),
                 failed: rs.iter().filter(|r| r.failed).count(),
-                values: [None; METRICS.len()],
+                ..Cell::default()
             };
-            for (m, (_, _, how, _)) in METRICS.iter().enumerate() {
+            for (m, metric) in METRICS.iter().enumerate() {
                 let xs: Vec<f64> = rs.iter().filter_map(|r| r.metrics[m]).collect();
                 if xs.is_empty() {
                     continue;
                 }
-                cell.values[m] = Some(match how {
+                let mean = xs.iter().sum::<f64>() / xs.len() as f64;
+                let least = xs.iter().copied().fold(f64::INFINITY, f64::min);
+                cell.values[m] = Some(match metric.combine {
                     Combine::Sum => xs.iter().sum(),
-                    Combine::Mean => xs.iter().sum::<f64>() / xs.len() as f64,
-                    Combine::Min => xs.iter().copied().fold(f64::INFINITY, f64::min),
+                    Combine::Mean | Combine::MeanAndMin => mean,
+                    Combine::Min => least,
                 });
+                if metric.combine == Combine::MeanAndMin {
+                    cell.least[m] = Some(least);
+                }
             }
             (k, cell)
         })
@@ -265,14 +341,18 @@ fn ramp(u: f64) -> (u8, u8, u8) {
 }
 
 /// The fill and text colour of a cell.
-fn colours(metric: &str, v: f64, lo: f64, hi: f64) -> (String, &'static str) {
-    if metric == "violations" {
+fn colours(metric: &Metric, v: f64, lo: f64, hi: f64) -> (String, &'static str) {
+    if metric.name() == "violations" {
         // Zero is the claim: pale green; any violation is red.
         return if v == 0.0 {
-            ("#d9f0d3".into(), "#222")
+            (CLAIM_HOLDS.into(), "#222")
         } else {
             ("#c00000".into(), "#fff")
         };
+    }
+    if metric.combine == Combine::MeanAndMin && v >= 1.0 {
+        // Every seed agreed at every tick: the claim, pale green too.
+        return (CLAIM_HOLDS.into(), "#222");
     }
     let u = if hi > lo { (v - lo) / (hi - lo) } else { 0.5 };
     let (r, g, b) = ramp(u);
@@ -283,8 +363,17 @@ fn colours(metric: &str, v: f64, lo: f64, hi: f64) -> (String, &'static str) {
     )
 }
 
+/// The pale green of a cell where the claim holds (no violation, full
+/// agreement).
+const CLAIM_HOLDS: &str = "#d9f0d3";
+
+/// The index of the episodes' column in [`METRICS`].
+const EPISODES: usize = 3;
+
+/// The heat map of metric `m` (which has a title).
 fn heat_map(m: usize, cells: &BTreeMap<(u64, u64), Cell>, drops: &[f64], delays: &[f64]) -> String {
-    let (metric, title, _, decimals) = METRICS[m];
+    let metric = &METRICS[m];
+    let (name, title, decimals) = (metric.name(), metric.title.unwrap_or(""), metric.decimals);
     let (cw, ch, left, top) = (74.0, 34.0, 92.0, 48.0);
     let w = (left + cw * delays.len() as f64 + 20.0).max(330.0);
     let h = top + ch * drops.len() as f64 + 62.0;
@@ -292,7 +381,7 @@ fn heat_map(m: usize, cells: &BTreeMap<(u64, u64), Cell>, drops: &[f64], delays:
     let lo = vals.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = vals.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let mut s = format!(
-        r#"<svg id="heat-{metric}" class="chart heatmap" viewBox="0 0 {w} {h}" width="{w}" height="{h}" role="img"><text x="8" y="18" class="label">{}</text>"#,
+        r#"<svg id="heat-{name}" class="chart heatmap" viewBox="0 0 {w} {h}" width="{w}" height="{h}" role="img"><text x="8" y="18" class="label">{}</text>"#,
         esc(title)
     );
     for (j, &delay) in delays.iter().enumerate() {
@@ -320,35 +409,57 @@ fn heat_map(m: usize, cells: &BTreeMap<(u64, u64), Cell>, drops: &[f64], delays:
         for (j, &delay) in delays.iter().enumerate() {
             let x = left + cw * j as f64;
             let cell = cells.get(&(drop.to_bits(), delay.to_bits()));
-            let (fill, ink, text, tip) = match cell.and_then(|c| c.values[m].map(|v| (c, v))) {
+            let (fill, ink, text, least, tip) = match cell.and_then(|c| c.values[m].map(|v| (c, v)))
+            {
                 Some((c, v)) => {
                     let (fill, ink) = colours(metric, v, lo, hi);
+                    let least = c.least[m].map(|x| format!("min {x:.decimals$}"));
+                    let episodes = match (metric.combine, c.values[EPISODES]) {
+                        (Combine::MeanAndMin, Some(n)) => {
+                            format!("; {n:.0} disagreement episodes")
+                        }
+                        _ => String::new(),
+                    };
+                    let mean = if least.is_some() { "mean " } else { "" };
                     (
-                        fill,
-                        ink,
-                        format!("{v:.decimals$}"),
-                        format!(
-                            "drop {drop}, delay {delay}: {v:.decimals$} over {} seeds{}",
-                            c.seeds,
-                            failed_note(c)
-                        ),
-                    )
+                            fill,
+                            ink,
+                            format!("{v:.decimals$}"),
+                            least.clone(),
+                            format!(
+                                "drop {drop}, delay {delay}: {mean}{v:.decimals$}{} over {} seeds{}{episodes}",
+                                least.map_or(String::new(), |l| format!(", {l}")),
+                                c.seeds,
+                                failed_note(c)
+                            ),
+                        )
                 }
                 None => (
                     "#eeeeee".into(),
                     "#777",
                     "–".into(),
+                    None,
                     format!("drop {drop}, delay {delay}: no value"),
                 ),
             };
+            // With a least seed to show: the mean above it, smaller.
+            let text_y = y + ch / 2.0 + if least.is_some() { -1.0 } else { 4.0 };
             let _ = write!(
                 s,
-                r##"<rect x="{x:.1}" y="{y:.1}" width="{cw}" height="{ch}" fill="{fill}" stroke="#fff"><title>{}</title></rect><text x="{:.1}" y="{:.1}" text-anchor="middle" class="tick" style="fill:{ink}">{}</text>"##,
+                r##"<rect x="{x:.1}" y="{y:.1}" width="{cw}" height="{ch}" fill="{fill}" stroke="#fff"><title>{}</title></rect><text x="{:.1}" y="{text_y:.1}" text-anchor="middle" class="tick" style="fill:{ink}">{}</text>"##,
                 esc(&tip),
                 x + cw / 2.0,
-                y + ch / 2.0 + 4.0,
                 esc(&text)
             );
+            if let Some(l) = least {
+                let _ = write!(
+                    s,
+                    r##"<text x="{:.1}" y="{:.1}" text-anchor="middle" class="tick least" style="fill:{ink};font-size:9px">{}</text>"##,
+                    x + cw / 2.0,
+                    y + ch / 2.0 + 11.0,
+                    esc(&l)
+                );
+            }
         }
     }
     let gy = top + ch * drops.len() as f64;
@@ -360,10 +471,10 @@ fn heat_map(m: usize, cells: &BTreeMap<(u64, u64), Cell>, drops: &[f64], delays:
         top + ch * drops.len() as f64 / 2.0
     );
     // Legend: the colour scale's ends.
-    if metric == "violations" {
+    if name == "violations" {
         let _ = write!(
             s,
-            r##"<rect x="{left}" y="{:.1}" width="14" height="10" fill="#d9f0d3"/><text x="{:.1}" y="{:.1}" class="tick">0</text><rect x="{:.1}" y="{:.1}" width="14" height="10" fill="#c00000"/><text x="{:.1}" y="{:.1}" class="tick">any violation</text>"##,
+            r##"<rect x="{left}" y="{:.1}" width="14" height="10" fill="{CLAIM_HOLDS}"/><text x="{:.1}" y="{:.1}" class="tick">0</text><rect x="{:.1}" y="{:.1}" width="14" height="10" fill="#c00000"/><text x="{:.1}" y="{:.1}" class="tick">any violation</text>"##,
             gy + 32.0,
             left + 18.0,
             gy + 41.0,
@@ -395,8 +506,11 @@ fn heat_map(m: usize, cells: &BTreeMap<(u64, u64), Cell>, drops: &[f64], delays:
     s
 }
 
-/// The page for the rows of `sweep.csv` in `dir`.
-pub fn render_sweep(rows: &[SweepRow], dir: &Path) -> String {
+/// The page for `sweep.csv` in `dir`: a heat map of every metric that has
+/// one and a column, and the cells' table.
+pub fn render_sweep(sweep: &Sweep, dir: &Path) -> String {
+    let rows = &sweep.rows;
+    let shown: Vec<usize> = (0..METRICS.len()).filter(|&m| sweep.columns[m]).collect();
     let cells = aggregate(rows);
     let drops = distinct(rows.iter().map(|r| r.drop));
     let delays = distinct(rows.iter().map(|r| r.delay));
@@ -416,12 +530,17 @@ pub fn render_sweep(rows: &[SweepRow], dir: &Path) -> String {
         nl = delays.len(),
         ns = seeds.len(),
     );
-    for m in 0..METRICS.len() {
+    for &m in shown.iter().filter(|&&m| METRICS[m].title.is_some()) {
         h.push_str(&heat_map(m, &cells, &drops, &delays));
     }
     h.push_str(r#"</div></section><section id="cells"><h2>Cells</h2><table id="sweep-table"><thead><tr><th>drop</th><th>delay</th><th>seeds</th><th>failed runs</th>"#);
-    for (name, ..) in METRICS {
-        let _ = write!(h, "<th>{}</th>", esc(name));
+    for &m in &shown {
+        let both = if METRICS[m].combine == Combine::MeanAndMin {
+            " (mean / min)"
+        } else {
+            ""
+        };
+        let _ = write!(h, "<th>{}{both}</th>", esc(METRICS[m].name()));
     }
     h.push_str("</tr></thead><tbody>");
     for &drop in &drops {
@@ -434,8 +553,12 @@ pub fn render_sweep(rows: &[SweepRow], dir: &Path) -> String {
                 r#"<tr><td class="num">{drop}</td><td class="num">{delay}</td><td class="num">{}</td><td class="num">{}</td>"#,
                 cell.seeds, cell.failed
             );
-            for (m, (.., decimals)) in METRICS.iter().enumerate() {
-                let text = cell.values[m].map_or("n/a".into(), |v| format!("{v:.decimals$}"));
+            for &m in &shown {
+                let d = METRICS[m].decimals;
+                let mut text = cell.values[m].map_or("n/a".into(), |v| format!("{v:.d$}"));
+                if let Some(l) = cell.least[m] {
+                    let _ = write!(text, " / {l:.d$}");
+                }
                 let _ = write!(h, r#"<td class="num">{text}</td>"#);
             }
             h.push_str("</tr>");
@@ -452,9 +575,9 @@ pub fn write_sweep_html(dir: &Path) -> Result<PathBuf, ReportError> {
         path: csv.clone(),
         message: e.to_string(),
     })?;
-    let rows = parse_sweep(&text, &csv)?;
+    let sweep = parse_sweep(&text, &csv)?;
     let path = dir.join("sweep.html");
-    write_atomically(&path, render_sweep(&rows, dir).as_bytes())?;
+    write_atomically(&path, render_sweep(&sweep, dir).as_bytes())?;
     Ok(path)
 }
 
@@ -462,50 +585,107 @@ pub fn write_sweep_html(dir: &Path) -> Result<PathBuf, ReportError> {
 mod tests {
     use super::*;
 
-    const CSV: &str = "drop,delay,seed,violations,order_agreement,throughput_veh_h,mean_delay_s,min_separation_m,extra\n\
+    /// A sweep written before the per-tick agreement: `order_agreement`.
+    const OLD: &str = "drop,delay,seed,violations,order_agreement,throughput_veh_h,mean_delay_s,min_separation_m,extra\n\
         0,0,1,0,1.0,540,10.0,2.0,x\n\
         0,0,2,0,0.5,560,12.0,1.5,x\n\
         0.3,5,1,2,,500,20.0,0.5,x\n";
 
+    /// A sweep with the per-tick agreement.
+    const NEW: &str = "drop,delay,seed,violations,commit_agreement,pairwise_agreement,group_agreement,disagreement_episodes,throughput_veh_h,mean_delay_s,min_separation_m\n\
+        0,0,1,0,1.0,1.0,1.0,0,540,10.0,2.0\n\
+        0,0,2,0,1.0,1.0,1.0,0,560,12.0,1.5\n\
+        0.3,5,1,0,1.0,0.99,0.95,3,500,20.0,1.9\n\
+        0.3,5,2,0,1.0,0.97,0.93,5,480,22.0,1.8\n";
+
+    /// The index of the metric named `name`.
+    fn at(name: &str) -> usize {
+        METRICS.iter().position(|m| m.name() == name).unwrap()
+    }
+
     #[test]
     fn cells_combine_their_seeds() {
-        let rows = parse_sweep(CSV, Path::new("sweep.csv")).unwrap();
-        assert_eq!(rows.len(), 3);
-        let cells = aggregate(&rows);
+        let sweep = parse_sweep(OLD, Path::new("sweep.csv")).unwrap();
+        assert_eq!(sweep.rows.len(), 3);
+        let cells = aggregate(&sweep.rows);
         let a = &cells[&(0f64.to_bits(), 0f64.to_bits())];
         assert_eq!(a.seeds, 2);
-        assert_eq!(a.values[0], Some(0.0));
-        assert_eq!(a.values[1], Some(0.75));
-        assert_eq!(a.values[2], Some(550.0));
-        assert_eq!(a.values[4], Some(1.5));
+        assert_eq!(a.values[at("violations")], Some(0.0));
+        assert_eq!(
+            a.values[at("commit_agreement")],
+            Some(0.75),
+            "read from order_agreement"
+        );
+        assert_eq!(a.values[at("throughput_veh_h")], Some(550.0));
+        assert_eq!(a.values[at("min_separation_m")], Some(1.5));
         let b = &cells[&(0.3f64.to_bits(), 5f64.to_bits())];
-        assert_eq!(b.values[1], None, "an empty agreement is missing, not zero");
-        assert_eq!(b.values[0], Some(2.0));
+        assert_eq!(
+            b.values[at("commit_agreement")],
+            None,
+            "an empty agreement is missing, not zero"
+        );
+        assert_eq!(b.values[at("violations")], Some(2.0));
+    }
+
+    #[test]
+    fn per_tick_agreement_shows_its_mean_and_least_seed() {
+        let sweep = parse_sweep(NEW, Path::new("sweep.csv")).unwrap();
+        assert!(sweep.columns.iter().all(|&c| c), "every column is there");
+        let cells = aggregate(&sweep.rows);
+        let c = &cells[&(0.3f64.to_bits(), 5f64.to_bits())];
+        let p = at("pairwise_agreement");
+        assert!((c.values[p].unwrap() - 0.98).abs() < 1e-12);
+        assert_eq!(c.least[p], Some(0.97));
+        assert_eq!(c.least[at("group_agreement")], Some(0.93));
+        assert_eq!(c.values[at("disagreement_episodes")], Some(8.0), "summed");
+        assert_eq!(c.least[at("throughput_veh_h")], None, "a plain mean");
+        let page = render_sweep(&sweep, Path::new("sweeps/x"));
+        for name in ["pairwise_agreement", "group_agreement", "commit_agreement"] {
+            assert!(page.contains(&format!(r#"id="heat-{name}""#)), "{name}");
+        }
+        assert!(
+            page.contains("min 0.9700") && page.contains("min 0.9300"),
+            "the least seed"
+        );
+        assert!(page.contains("8 disagreement episodes"), "in the tooltip");
+        assert!(page.contains("0.9800 / 0.9700"), "the table: mean / min");
+        assert!(page.contains("<th>disagreement_episodes</th>"));
     }
 
     #[test]
     fn the_page_has_a_heat_map_per_metric_and_no_external_reference() {
-        let rows = parse_sweep(CSV, Path::new("sweep.csv")).unwrap();
-        let page = render_sweep(&rows, Path::new("sweeps/x"));
-        for (name, ..) in METRICS {
+        let sweep = parse_sweep(OLD, Path::new("sweep.csv")).unwrap();
+        let page = render_sweep(&sweep, Path::new("sweeps/x"));
+        for name in [
+            "violations",
+            "commit_agreement",
+            "throughput_veh_h",
+            "mean_delay_s",
+            "min_separation_m",
+        ] {
             assert!(page.contains(&format!(r#"id="heat-{name}""#)), "{name}");
         }
+        // an old sweep has no per-tick agreement: no map, no column
+        assert!(!page.contains("heat-pairwise_agreement"));
+        assert!(!page.contains("heat-group_agreement"));
+        assert!(!page.contains("disagreement_episodes"));
         assert!(!page.contains("http://") && !page.contains("https://"));
     }
 
     #[test]
     fn quoted_fields_and_failed_runs_read() {
-        let text = "drop,delay,seed,violations,order_agreement,throughput_veh_h,mean_delay_s,min_separation_m,error,run_dir\n\
+        let text = "drop,delay,seed,violations,commit_agreement,throughput_veh_h,mean_delay_s,min_separation_m,error,run_dir\n\
             0,0,1,0,1,540,10,2,,runs/a\n\
             0,0,2,,,,,,\"world exited, code 2: \"\"x\"\"\",runs/b\n";
-        let rows = parse_sweep(text, Path::new("sweep.csv")).unwrap();
+        let sweep = parse_sweep(text, Path::new("sweep.csv")).unwrap();
+        let rows = &sweep.rows;
         assert_eq!(rows.len(), 2);
         assert!(!rows[0].failed && rows[1].failed);
-        assert_eq!(rows[1].metrics, [None; 5]);
-        let cells = aggregate(&rows);
+        assert_eq!(rows[1].metrics, [None; METRICS.len()]);
+        let cells = aggregate(rows);
         let c = &cells[&(0f64.to_bits(), 0f64.to_bits())];
         assert_eq!((c.seeds, c.failed), (2, 1));
-        assert_eq!(c.values[2], Some(540.0));
+        assert_eq!(c.values[at("throughput_veh_h")], Some(540.0));
         assert_eq!(
             csv_fields(r#"a, "b,c" ,"d""e""#).unwrap(),
             vec!["a", "b,c", r#"d"e"#]
@@ -519,6 +699,10 @@ mod tests {
             ("", "no header"),
             ("drop,delay,seed\n", "lacks column `violations`"),
             (
+                "drop,delay,seed,violations,throughput_veh_h,mean_delay_s,min_separation_m\n",
+                "lacks column `commit_agreement`",
+            ),
+            (
                 "drop,delay,seed,violations,order_agreement,throughput_veh_h,mean_delay_s,min_separation_m\n0,0,1,0,1,5\n",
                 "sweep.csv:2: 6 fields",
             ),
@@ -529,6 +713,10 @@ mod tests {
             (
                 "drop,delay,seed,violations,order_agreement,throughput_veh_h,mean_delay_s,min_separation_m\nlots,0,1,0,1,5,1,1\n",
                 "column `drop`",
+            ),
+            (
+                "drop,delay,seed,violations,commit_agreement,pairwise_agreement,throughput_veh_h,mean_delay_s,min_separation_m\n0,0,1,0,1,most,5,1,1\n",
+                "column `pairwise_agreement`",
             ),
         ] {
             let e = parse_sweep(text, Path::new("d/sweep.csv")).unwrap_err().to_string();
