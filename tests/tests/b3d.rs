@@ -10,7 +10,7 @@
 //! scenarios are the README's table (`scenarios/b3d/table.sh`).
 //!
 //! Every run must be safe (zero separation violations), agreed
-//! (`order_agreement` 1.0 wherever a commit was made, so the exit code is
+//! (`commit_agreement` 1.0 wherever a commit was made, so the exit code is
 //! 0), complete (every vehicle leaves the network) and free of standstills
 //! (no `deadlock` event), with no process outliving it.
 
@@ -96,7 +96,7 @@ fn runs_safe_agreed_and_complete(set: &str, name: &str) {
         );
         assert_eq!(s["deadlocks"], 0, "{name} seed {seed}: {s}");
         if s["decisions"].as_u64().unwrap() > 0 {
-            assert_eq!(s["order_agreement"], 1.0, "{name} seed {seed}: {s}");
+            assert_eq!(s["commit_agreement"], 1.0, "{name} seed {seed}: {s}");
         }
         // every zone that was crossed is in the per-point summary
         let points = s["points"].as_array().unwrap();

@@ -33,7 +33,7 @@ fn smoke_run_is_safe_agreed_and_complete() {
     assert!(stdout.contains("SAFE and AGREED"), "{stdout}");
     let s = summary(&dir);
     assert_eq!(s["violations"], 0);
-    assert_eq!(s["order_agreement"], 1.0);
+    assert_eq!(s["commit_agreement"], 1.0);
     assert!(s["decisions"].as_u64().unwrap() > 0);
     assert_eq!(s["completed"], s["vehicles"]);
     for field in [
@@ -41,7 +41,7 @@ fn smoke_run_is_safe_agreed_and_complete() {
         "completed",
         "violations",
         "min_separation_m",
-        "order_agreement",
+        "commit_agreement",
         "throughput_veh_h",
         "mean_delay_s",
         "p95_delay_s",

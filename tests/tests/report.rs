@@ -217,6 +217,22 @@ fn report_has_every_chart_every_vehicle_and_no_external_reference() {
         summary["seed"]
     )));
     assert!(page.contains("SAFE and AGREED"));
+    // The per-tick agreement is among the key figures; a clean run has no
+    // disagreement episode to draw.
+    let figures = page
+        .split(r#"<p class="figures" id="figures">"#)
+        .nth(1)
+        .and_then(|r| r.split("</p>").next())
+        .expect("the key figures");
+    for needle in [
+        r#"pairwise agreement <span id="pairwise-agreement">1.0000</span>"#,
+        r#"group agreement <span id="group-agreement">"#,
+        r#"<span id="episodes">0</span> disagreement episodes"#,
+        "commit agreement 1.000",
+    ] {
+        assert!(figures.contains(needle), "{needle}: {figures}");
+    }
+    assert!(!timeline.contains(r#"class="episode""#));
     // The replay carries every vehicle that was on the road.
     for id in &ids {
         assert!(
@@ -225,6 +241,76 @@ fn report_has_every_chart_every_vehicle_and_no_external_reference() {
         );
     }
     assert_self_contained(&page);
+}
+
+/// Rewrites the `summary.json` of the record in `dir` with `edit`.
+fn edit_summary(dir: &Path, edit: impl FnOnce(&mut serde_json::Map<String, Value>)) {
+    let path = dir.join("summary.json");
+    let mut s: Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    edit(s.as_object_mut().unwrap());
+    std::fs::write(&path, serde_json::to_vec_pretty(&s).unwrap()).unwrap();
+}
+
+#[test]
+fn disagreement_episodes_are_marks_on_the_timeline_with_both_beliefs() {
+    let dir = &copy_run("episodes");
+    let ids = vehicle_ids(dir);
+    let (a, b) = (ids[0].as_str(), ids[1].as_str());
+    edit_summary(dir, |s| {
+        s.insert("pairwise_agreement".into(), 0.99.into());
+        s.insert(
+            "disagreement_episodes".into(),
+            serde_json::json!([
+                {"point": 0, "a": a, "b": b, "first_k": 40, "last_k": 52,
+                 "first_t": 4.0, "last_t": 5.2, "a_order": [a, b], "b_order": [b, a]},
+                {"point": 0, "a": a, "b": b, "first_k": 90, "last_k": 90,
+                 "first_t": 9.0, "last_t": 9.0, "a_order": [b, a], "b_order": [a, b]},
+            ]),
+        );
+    });
+    let out = etiquette(&["report", dir.to_str().unwrap()], Duration::from_secs(60));
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let page = std::fs::read_to_string(dir.join("report.html")).unwrap();
+    let timeline = svg_element(&page, "timeline");
+    assert_eq!(timeline.matches(r#"<rect class="episode""#).count(), 2);
+    assert!(
+        timeline.contains(&format!(
+            "{a} and {b} disagreed at point 0 from 4.0 s to 5.2 s: {a} believed {a} → {b}; {b} believed {b} → {a}"
+        )),
+        "the hover names the pair and both beliefs"
+    );
+    assert!(
+        timeline.contains("disagreement episode (2)"),
+        "in the legend"
+    );
+    assert!(page.contains("SAFE, but agents DISAGREED"));
+    assert!(page.contains(r#"<span id="episodes">2</span> disagreement episodes"#));
+    assert!(page.contains(r#"<span id="pairwise-agreement">0.9900</span>"#));
+}
+
+#[test]
+fn a_record_from_before_the_per_tick_agreement_still_reads() {
+    // `order_agreement` was `commit_agreement`'s name; the per-tick
+    // figures did not exist.
+    let dir = &copy_run("old-summary");
+    edit_summary(dir, |s| {
+        let commit = s.remove("commit_agreement").unwrap();
+        s.insert("order_agreement".into(), commit);
+        for k in [
+            "pairwise_agreement",
+            "pair_ticks",
+            "group_agreement",
+            "disagreement_episodes",
+        ] {
+            s.remove(k);
+        }
+    });
+    let out = etiquette(&["report", dir.to_str().unwrap()], Duration::from_secs(60));
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let page = std::fs::read_to_string(dir.join("report.html")).unwrap();
+    assert!(page.contains("commit agreement 1.000"));
+    assert!(!page.contains(r#"id="pairwise-agreement""#));
+    assert!(page.contains("SAFE and AGREED"));
 }
 
 #[test]
@@ -264,40 +350,70 @@ fn report_rejects_a_broken_record_naming_the_file_and_line() {
 
 #[test]
 fn sweep_directory_gets_heat_maps() {
-    let dir = scratch("report-sweep");
-    let mut csv = String::from(
-        "drop,delay,seed,violations,order_agreement,throughput_veh_h,mean_delay_s,min_separation_m\n",
-    );
-    for drop in ["0", "0.1", "0.3"] {
-        for delay in ["0", "2", "5"] {
-            for seed in 1..=2 {
-                csv.push_str(&format!("{drop},{delay},{seed},0,1.0,540,{seed}.5,2.1\n"));
+    // A sweep from before the per-tick agreement (`order_agreement`, no
+    // `pairwise_agreement`), then one with it.
+    let old = "drop,delay,seed,violations,order_agreement,throughput_veh_h,mean_delay_s,min_separation_m\n";
+    let new = "drop,delay,seed,violations,commit_agreement,pairwise_agreement,group_agreement,disagreement_episodes,throughput_veh_h,mean_delay_s,min_separation_m\n";
+    for (header, per_tick) in [(old, false), (new, true)] {
+        let dir = scratch(if per_tick {
+            "report-sweep-new"
+        } else {
+            "report-sweep-old"
+        });
+        let mut csv = String::from(header);
+        for drop in ["0", "0.1", "0.3"] {
+            for delay in ["0", "2", "5"] {
+                for seed in 1..=2 {
+                    let agreement = if per_tick {
+                        format!("1.0,0.99{seed},0.98{seed},{seed}")
+                    } else {
+                        "1.0".to_owned()
+                    };
+                    csv.push_str(&format!(
+                        "{drop},{delay},{seed},0,{agreement},540,{seed}.5,2.1\n"
+                    ));
+                }
             }
         }
-    }
-    std::fs::write(dir.join("sweep.csv"), csv).unwrap();
-    let out = etiquette(&["report", dir.to_str().unwrap()], Duration::from_secs(60));
-    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
-    let page = std::fs::read_to_string(dir.join("sweep.html")).unwrap();
-    for metric in [
-        "violations",
-        "order_agreement",
-        "throughput_veh_h",
-        "mean_delay_s",
-        "min_separation_m",
-    ] {
-        assert!(
-            page.contains(&format!(r#"<svg id="heat-{metric}""#)),
-            "{metric}"
+        std::fs::write(dir.join("sweep.csv"), csv).unwrap();
+        let out = etiquette(&["report", dir.to_str().unwrap()], Duration::from_secs(60));
+        assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+        let page = std::fs::read_to_string(dir.join("sweep.html")).unwrap();
+        for metric in [
+            "violations",
+            "commit_agreement",
+            "throughput_veh_h",
+            "mean_delay_s",
+            "min_separation_m",
+        ] {
+            assert!(
+                page.contains(&format!(r#"<svg id="heat-{metric}""#)),
+                "{metric}"
+            );
+        }
+        for metric in ["pairwise_agreement", "group_agreement"] {
+            assert_eq!(
+                page.contains(&format!(r#"<svg id="heat-{metric}""#)),
+                per_tick,
+                "{metric}"
+            );
+        }
+        if per_tick {
+            // the mean over the two seeds, and the least of them
+            let map = svg_element(&page, "heat-pairwise_agreement");
+            assert!(
+                map.contains(">0.9915<") && map.contains(">min 0.9910<"),
+                "{map}"
+            );
+        }
+        assert!(page.contains("over 2 seeds"));
+        assert_self_contained(&page);
+        let out = etiquette(
+            &["report", dir.to_str().unwrap(), "--mcap", "x.mcap"],
+            Duration::from_secs(60),
         );
+        assert_eq!(out.status.code(), Some(2));
     }
-    assert!(page.contains("over 2 seeds"));
-    assert_self_contained(&page);
-    let out = etiquette(
-        &["report", dir.to_str().unwrap(), "--mcap", "x.mcap"],
-        Duration::from_secs(60),
-    );
-    assert_eq!(out.status.code(), Some(2));
 }
 
 /// Debian's `chromium`; the test fails, never skips, without it.
