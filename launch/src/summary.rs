@@ -33,6 +33,9 @@ pub struct Summary {
     /// Pair-ticks judged.
     pub pair_ticks: u64,
     /// Agreeing (tick, zone) groups over all groups; `null` when none.
+    /// The groups judged are `groups` in `summary.json`, and audit lines
+    /// the measure skipped for lacking a field are `audit_lines_skipped`
+    /// (absent when none); both go into [`Summary::extra`].
     pub group_agreement: Option<f64>,
     /// Every disagreement episode.
     pub disagreement_episodes: Vec<crate::agreement::Episode>,
