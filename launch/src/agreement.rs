@@ -104,8 +104,18 @@ struct Span {
     order: Vec<Vid>,
 }
 
+/// What the measure reads of an audit line.
+struct Line<'a> {
+    /// The tick it was logged at.
+    k: u64,
+    /// The zone.
+    point: usize,
+    /// The order, first to cross first.
+    order: Vec<&'a str>,
+}
+
 /// An audit line's fields, or `None` when it lacks one.
-fn audit_line(v: &Value) -> Option<(u64, usize, Vec<&str>)> {
+fn audit_line(v: &Value) -> Option<Line<'_>> {
     let k = v.get("k")?.as_u64()?;
     let point = usize::try_from(v.get("point")?.as_u64()?).ok()?;
     let order = v
@@ -114,7 +124,7 @@ fn audit_line(v: &Value) -> Option<(u64, usize, Vec<&str>)> {
         .iter()
         .map(Value::as_str)
         .collect::<Option<Vec<_>>>()?;
-    Some((k, point, order))
+    Some(Line { k, point, order })
 }
 
 /// Where `x` is in `order`.
@@ -237,7 +247,7 @@ fn judge_zone(spans: &[Span], tally: &mut Tally, closed: &mut Vec<(Vid, Vid, Ope
 /// seconds. The definitions are the module's.
 pub fn measure(audits: &[(String, Vec<Value>)], events: &[Value], tick_s: f64) -> Agreement {
     let mut skipped = 0u64;
-    let mut lines: Vec<(&str, Vec<(u64, usize, Vec<&str>)>)> = Vec::new();
+    let mut lines: Vec<(&str, Vec<Line>)> = Vec::new();
     for (id, ls) in audits {
         let mut ok = Vec::with_capacity(ls.len());
         for l in ls {
@@ -252,7 +262,7 @@ pub fn measure(audits: &[(String, Vec<Value>)], events: &[Value], tick_s: f64) -
     let ids: Vec<&str> = lines
         .iter()
         .flat_map(|(id, ls)| {
-            std::iter::once(*id).chain(ls.iter().flat_map(|l| l.2.iter().copied()))
+            std::iter::once(*id).chain(ls.iter().flat_map(|l| l.order.iter().copied()))
         })
         .collect::<BTreeSet<&str>>()
         .into_iter()
@@ -285,7 +295,7 @@ pub fn measure(audits: &[(String, Vec<Value>)], events: &[Value], tick_s: f64) -
         }
     }
     for (_, ls) in &lines {
-        last_k = last_k.max(ls.iter().map(|l| l.0).max().unwrap_or(0));
+        last_k = last_k.max(ls.iter().map(|l| l.k).max().unwrap_or(0));
     }
     let record_end = last_k.saturating_add(1);
 
@@ -293,25 +303,25 @@ pub fn measure(audits: &[(String, Vec<Value>)], events: &[Value], tick_s: f64) -
     let mut zones: BTreeMap<usize, Vec<Span>> = BTreeMap::new();
     for (id, ls) in &lines {
         let me = vid(id);
-        let mut per_zone: BTreeMap<usize, Vec<&(u64, usize, Vec<&str>)>> = BTreeMap::new();
+        let mut per_zone: BTreeMap<usize, Vec<&Line>> = BTreeMap::new();
         for l in ls {
-            per_zone.entry(l.1).or_default().push(l);
+            per_zone.entry(l.point).or_default().push(l);
         }
         for (point, mut zl) in per_zone {
-            zl.sort_by_key(|l| l.0); // stable: file order within a tick
+            zl.sort_by_key(|l| l.k); // stable: file order within a tick
             let end = [entered.get(&(*id, point)), gone.get(id)]
                 .into_iter()
                 .flatten()
                 .copied()
                 .fold(record_end, u64::min);
             for (i, l) in zl.iter().enumerate() {
-                let to = zl.get(i + 1).map_or(end, |n| n.0).min(end);
-                if to > l.0 {
+                let to = zl.get(i + 1).map_or(end, |n| n.k).min(end);
+                if to > l.k {
                     zones.entry(point).or_default().push(Span {
                         agent: me,
-                        from: l.0,
+                        from: l.k,
                         to,
-                        order: l.2.iter().map(|s| vid(s)).collect(),
+                        order: l.order.iter().map(|s| vid(s)).collect(),
                     });
                 }
             }

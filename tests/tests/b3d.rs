@@ -11,7 +11,7 @@
 //!
 //! Every run must be safe (zero separation violations), agreed
 //! (`commit_agreement` 1.0 wherever a commit was made, so the exit code is
-//! 0), complete (every vehicle leaves the network) and free of standstills
+//! 0, and `pairwise_agreement` 1.0 at every tick), complete (every vehicle leaves the network) and free of standstills
 //! (no `deadlock` event), with no process outliving it.
 
 #![allow(clippy::unwrap_used)] // in tests a failed unwrap is a failed test
@@ -98,6 +98,19 @@ fn runs_safe_agreed_and_complete(set: &str, name: &str) {
         if s["decisions"].as_u64().unwrap() > 0 {
             assert_eq!(s["commit_agreement"], 1.0, "{name} seed {seed}: {s}");
         }
+        // Per tick too: every pair of agents whose orders named each other
+        // put each other the same way round (measured on every file and
+        // both seeds; the group figure is not asserted: an agent newly
+        // coupled with a set can order two others differently, and
+        // `jnc00` and `jnc07` show it).
+        if s["pair_ticks"].as_u64().unwrap() > 0 {
+            assert_eq!(s["pairwise_agreement"], 1.0, "{name} seed {seed}: {s}");
+        }
+        assert_eq!(
+            s["disagreement_episodes"].as_array().map(Vec::len),
+            Some(0),
+            "{name} seed {seed}: {s}"
+        );
         // every zone that was crossed is in the per-point summary
         let points = s["points"].as_array().unwrap();
         assert!(!points.is_empty(), "{name}: {s}");
