@@ -47,12 +47,13 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
 /// One disagreement episode: a pair at a zone, from its first to its last
-/// disagreeing tick, with what each believed when it began.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// disagreeing tick, with what each believed when it began. `summary.json`
+/// holds it as it serializes; the report reads it back.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Episode {
     /// The zone (the `point` of audits and events).
     pub point: usize,

@@ -9,6 +9,7 @@ use etiquette_common::VehicleId;
 
 use super::record::{RunRecord, Sample};
 use super::svg::{route_colour, Axis, Chart};
+use crate::agreement::Episode;
 use crate::summary::free_pace_delays;
 
 /// Pale red of conflict-zone bands.
@@ -80,15 +81,15 @@ pub fn timeline(rec: &RunRecord) -> String {
     // Disagreement episodes first, under the vehicles' marks.
     let episodes = episodes(rec);
     let tick_s = rec.manifest.scenario.params.tick_s;
-    for ep in episodes.iter().filter(|e| e.point < points as u64) {
+    for ep in episodes.iter().filter(|e| e.point < points) {
         c.bar(
             ep.first_t,
             ep.last_t + tick_s,
-            track(ep.point),
+            track(ep.point as u64),
             half + 3.0,
             ALARM,
             "episode",
-            &ep.describe(),
+            &describe(ep),
         );
     }
     let mut per_approach: BTreeMap<usize, usize> = BTreeMap::new();
@@ -168,76 +169,34 @@ pub fn timeline(rec: &RunRecord) -> String {
     c.finish()
 }
 
-/// One disagreement episode as the summary records it
-/// (`disagreement_episodes`, [`crate::agreement::Episode`]).
-#[derive(Clone, Debug, PartialEq)]
-pub struct EpisodeMark {
-    /// The conflict point.
-    pub point: u64,
-    /// The pair.
-    pub a: String,
-    /// The pair.
-    pub b: String,
-    /// First disagreeing tick's time (s).
-    pub first_t: f64,
-    /// Last disagreeing tick's time (s).
-    pub last_t: f64,
-    /// What `a` believed at the first tick.
-    pub a_order: Vec<String>,
-    /// What `b` believed at the first tick.
-    pub b_order: Vec<String>,
+/// An episode's tooltip: the pair, the point, the time and the two
+/// beliefs.
+pub fn describe(ep: &Episode) -> String {
+    let order = |o: &[String]| o.join(" → ");
+    format!(
+        "{} and {} disagreed at point {} from {:.1} s to {:.1} s: {} believed {}; {} believed {}",
+        ep.a,
+        ep.b,
+        ep.point,
+        ep.first_t,
+        ep.last_t,
+        ep.a,
+        order(&ep.a_order),
+        ep.b,
+        order(&ep.b_order)
+    )
 }
 
-impl EpisodeMark {
-    /// The tooltip: the pair, the point, the time and the two beliefs.
-    pub fn describe(&self) -> String {
-        let order = |o: &[String]| o.join(" → ");
-        format!(
-            "{} and {} disagreed at point {} from {:.1} s to {:.1} s: {} believed {}; {} believed {}",
-            self.a,
-            self.b,
-            self.point,
-            self.first_t,
-            self.last_t,
-            self.a,
-            order(&self.a_order),
-            self.b,
-            order(&self.b_order)
-        )
-    }
-}
-
-/// The record's disagreement episodes (none in records older than them);
-/// an entry without a point or times is left out.
-pub fn episodes(rec: &RunRecord) -> Vec<EpisodeMark> {
-    use serde_json::Value;
-    let strings = |v: Option<&Value>| -> Vec<String> {
-        v.and_then(Value::as_array)
-            .map(|a| {
-                a.iter()
-                    .filter_map(Value::as_str)
-                    .map(str::to_owned)
-                    .collect()
-            })
-            .unwrap_or_default()
-    };
+/// The record's disagreement episodes (`disagreement_episodes`; none in
+/// records older than them); an entry that is not an [`Episode`] is left
+/// out.
+pub fn episodes(rec: &RunRecord) -> Vec<Episode> {
     rec.summary
         .get("disagreement_episodes")
-        .and_then(Value::as_array)
+        .and_then(serde_json::Value::as_array)
         .into_iter()
         .flatten()
-        .filter_map(|e| {
-            let text = |k: &str| e.get(k).and_then(Value::as_str).unwrap_or("?").to_owned();
-            Some(EpisodeMark {
-                point: e.get("point")?.as_u64()?,
-                a: text("a"),
-                b: text("b"),
-                first_t: e.get("first_t")?.as_f64()?,
-                last_t: e.get("last_t")?.as_f64()?,
-                a_order: strings(e.get("a_order")),
-                b_order: strings(e.get("b_order")),
-            })
-        })
+        .filter_map(|e| serde_json::from_value(e.clone()).ok())
         .collect()
 }
 
