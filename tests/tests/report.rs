@@ -246,9 +246,10 @@ fn report_has_every_chart_every_vehicle_and_no_external_reference() {
 /// Rewrites the `summary.json` of the record in `dir` with `edit`.
 fn edit_summary(dir: &Path, edit: impl FnOnce(&mut serde_json::Map<String, Value>)) {
     let path = dir.join("summary.json");
-    let mut s: Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
-    edit(s.as_object_mut().unwrap());
-    std::fs::write(&path, serde_json::to_vec_pretty(&s).unwrap()).unwrap();
+    let mut s: Value =
+        serde_json::from_slice(&std::fs::read(&path).expect("summary.json")).expect("JSON");
+    edit(s.as_object_mut().expect("summary.json is an object"));
+    std::fs::write(&path, serde_json::to_vec_pretty(&s).expect("JSON")).expect("write summary");
 }
 
 #[test]
