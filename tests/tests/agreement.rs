@@ -107,9 +107,10 @@ fn a_clean_lockstep_run_agrees_at_every_tick() {
 #[test]
 fn heavy_delay_makes_agents_disagree() {
     // Half the beacons lost, the rest 5 ticks late plus up to 3 of jitter.
-    // Measured: 1 263 pair-ticks, pairwise 0.979, 8 episodes; every
-    // neighbouring setting (drop 0.4–0.6, delay 4–6, jitter 2–4) disagrees
-    // too, with 4 to 8 episodes.
+    // Measured: 1 286 pair-ticks, pairwise 0.979, group 0.951, 8 episodes;
+    // every neighbouring setting (drop 0.4 or 0.6, delay 4 or 6, jitter 2
+    // or 4) disagrees too, with 4 to 8 episodes, and so do seeds 1–5 at
+    // this setting (2 to 12).
     let (s, dir) = run(
         "agreement-delay",
         &["--drop", "0.5", "--delay", "5", "--jitter", "3"],
