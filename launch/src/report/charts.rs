@@ -9,6 +9,7 @@ use etiquette_common::VehicleId;
 
 use super::record::{RunRecord, Sample};
 use super::svg::{route_colour, Axis, Chart};
+use crate::agreement::Episode;
 use crate::summary::free_pace_delays;
 
 /// Pale red of conflict-zone bands.
@@ -77,6 +78,20 @@ pub fn timeline(rec: &RunRecord) -> String {
             crossings.entry(id).or_default().push((e.t, point));
         }
     }
+    // Disagreement episodes first, under the vehicles' marks.
+    let episodes = episodes(rec);
+    let tick_s = rec.manifest.scenario.params.tick_s;
+    for ep in episodes.iter().filter(|e| e.point < points) {
+        c.bar(
+            ep.first_t,
+            ep.last_t + tick_s,
+            track(ep.point as u64),
+            half + 3.0,
+            ALARM,
+            "episode",
+            &describe(ep),
+        );
+    }
     let mut per_approach: BTreeMap<usize, usize> = BTreeMap::new();
     for a in &rec.manifest.demand {
         let id = a.id.as_str();
@@ -140,6 +155,9 @@ pub fn timeline(rec: &RunRecord) -> String {
             &format!("{} ({n} vehicles)", rec.approaches[ap]),
         );
     }
+    if !episodes.is_empty() {
+        c.legend(ALARM, &format!("disagreement episode ({})", episodes.len()));
+    }
     if rec
         .manifest
         .demand
@@ -149,6 +167,37 @@ pub fn timeline(rec: &RunRecord) -> String {
         c.legend("#999999", "never entered (queued at the end)");
     }
     c.finish()
+}
+
+/// An episode's tooltip: the pair, the point, the time and the two
+/// beliefs.
+pub fn describe(ep: &Episode) -> String {
+    let order = |o: &[String]| o.join(" → ");
+    format!(
+        "{} and {} disagreed at point {} from {:.1} s to {:.1} s: {} believed {}; {} believed {}",
+        ep.a,
+        ep.b,
+        ep.point,
+        ep.first_t,
+        ep.last_t,
+        ep.a,
+        order(&ep.a_order),
+        ep.b,
+        order(&ep.b_order)
+    )
+}
+
+/// The record's disagreement episodes (`disagreement_episodes`; none in
+/// records older than them); an entry that is not an [`Episode`] is left
+/// out.
+pub fn episodes(rec: &RunRecord) -> Vec<Episode> {
+    rec.summary
+        .get("disagreement_episodes")
+        .and_then(serde_json::Value::as_array)
+        .into_iter()
+        .flatten()
+        .filter_map(|e| serde_json::from_value(e.clone()).ok())
+        .collect()
 }
 
 /// A time–space diagram of approach `ap`: each vehicle's front distance to
