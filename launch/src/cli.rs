@@ -47,8 +47,14 @@ enum Command {
         all_orders: bool,
     },
     /// Run a scenario as processes: a world and one agent per vehicle over
-    /// zenoh. Exit 0 safe and agreed, 1 a separation violation or a
-    /// disagreement, 2 bad input or a process failure.
+    /// zenoh, and print the verdict. Exit 0 ok (safe, every vehicle left,
+    /// agreed at every tick), 1 unsafe (a separation violation), 3 stuck
+    /// (traffic stood still or no vehicle left for a long time), 4
+    /// saturated (still queued when the drain ended), 5 lost (an agent
+    /// lost, or vehicles blocked behind one), 6 disagreed (pairwise
+    /// agreement below 1); the first that applies in that order: unsafe,
+    /// stuck, lost, saturated, disagreed. 2 bad input or a process failure
+    /// (an agent that died on its own: after the verdict and the record).
     Run {
         /// The scenario (TOML).
         scenario: PathBuf,
@@ -81,8 +87,9 @@ enum Command {
     },
     /// Run a grid of beacon drop × delay settings over a range of seeds,
     /// every cell a real multi-process run; writes sweep.csv and sweep.md.
-    /// Exit 0 when every cell was safe, 1 on any violation, 2 on bad input
-    /// or a failed cell.
+    /// Exit 2 on bad input or a run that failed as a process, else 1 on
+    /// any violation, else 3 on any stuck run, else 0 (saturated, lost,
+    /// disagreed runs are figures of the table, not failures).
     Sweep {
         /// The scenario (TOML); its other [faults] apply to every cell.
         scenario: PathBuf,
@@ -107,6 +114,15 @@ enum Command {
         /// Wall-clock seconds to wait for an agent before declaring it unresponsive.
         #[arg(long, default_value_t = 10.0, value_parser = parse_timeout)]
         agent_timeout_s: f64,
+        /// Uniform extra beacon delay in 0..=N ticks, in every cell.
+        #[arg(long, value_name = "N", value_parser = parse_delay)]
+        jitter: Option<f64>,
+        /// Probability that a beacon is held back behind the next one, in every cell.
+        #[arg(long, value_name = "P", value_parser = parse_probability)]
+        reorder: Option<f64>,
+        /// Probability that a beacon is delivered twice, in every cell.
+        #[arg(long, value_name = "P", value_parser = parse_probability)]
+        duplicate: Option<f64>,
     },
     /// Write report.html for a run directory (sweep.html for a sweep
     /// directory, one with sweep.csv). Exit 0 written, 2 bad input.
@@ -428,28 +444,7 @@ pub fn main_entry() -> ExitCode {
             };
             match rt.block_on(run(opts, ctrl_c())) {
                 Ok(out) => {
-                    let s = &out.summary;
-                    let agreed = s.commit_agreement.is_none_or(|a| a >= 1.0);
-                    let safe = s.violations == 0;
-                    let verdict = match (safe, agreed) {
-                        (true, true) => "SAFE and AGREED",
-                        (true, false) => "SAFE, but agents DISAGREED",
-                        (false, _) => "UNSAFE: separation violated",
-                    };
-                    sayln!(
-                        "{verdict}: {} vehicles, {} completed, {} violations, min separation {}, order agreement {}, throughput {:.0} veh/h, mean delay {:.2} s, mean batch {:.2} (seed {}, {:.1} s wall for {:.1} s simulated)",
-                        s.vehicles,
-                        s.completed,
-                        s.violations,
-                        s.min_separation_m.map_or("n/a".into(), |m| format!("{m:.2} m")),
-                        s.commit_agreement.map_or("n/a".into(), |a| format!("{a:.3}")),
-                        s.throughput_veh_h,
-                        s.mean_delay_s,
-                        s.mean_batch_length,
-                        s.seed,
-                        s.wall_s,
-                        s.sim_s
-                    );
+                    sayln!("{}", crate::outcome::verdict(&out.summary));
                     sayln!("run directory: {}", out.run_dir.display());
                     // Like the report, the MCAP file is a view of the
                     // record: failing to write it is said, the verdict stands.
@@ -461,7 +456,12 @@ pub fn main_entry() -> ExitCode {
                             Err(e) => eprintln!("error: cannot write the MCAP file: {e}"),
                         }
                     }
-                    ExitCode::from(if safe && agreed { 0 } else { 1 })
+                    if !out.failures.is_empty() {
+                        // the record and the verdict stand; the process
+                        // failure decides the exit code
+                        return fail(format!("process failure: {}", out.failures.join("; ")));
+                    }
+                    ExitCode::from(out.outcome().exit_code())
                 }
                 Err(e) => fail(e),
             }
@@ -485,6 +485,9 @@ pub fn main_entry() -> ExitCode {
             out,
             policy,
             agent_timeout_s,
+            jitter,
+            reorder,
+            duplicate,
         } => {
             init_tracing_quiet();
             let name = scenario
@@ -502,7 +505,12 @@ pub fn main_entry() -> ExitCode {
                     PolicyArg::LeastAction => Policy::LeastAction,
                     PolicyArg::Fcfs => Policy::Fcfs,
                 },
-                faults: FaultOverrides::default(),
+                faults: FaultOverrides {
+                    jitter,
+                    reorder,
+                    duplicate,
+                    ..FaultOverrides::default()
+                },
                 agent_timeout: Duration::from_secs_f64(agent_timeout_s),
             };
             let rt = match runtime(2) {
@@ -511,22 +519,21 @@ pub fn main_entry() -> ExitCode {
             };
             match rt.block_on(sweep(opts, ctrl_c())) {
                 Ok(out) => {
-                    let failed = out.cells.iter().filter(|c| c.result.is_err()).count();
-                    let unsafe_cells = out
-                        .cells
-                        .iter()
-                        .filter(|c| c.result.as_ref().is_ok_and(|s| s.violations > 0))
-                        .count();
+                    let t = out.tally();
                     match std::fs::read_to_string(&out.md) {
                         Ok(md) => say!("{md}"),
                         Err(e) => eprintln!("cannot read {}: {e}", out.md.display()),
                     }
-                    sayln!("sweep: {} cells, {unsafe_cells} with violations, {failed} failed; {} and {}", out.cells.len(), out.csv.display(), out.md.display());
-                    if failed > 0 {
-                        ExitCode::from(2)
-                    } else {
-                        ExitCode::from(if unsafe_cells > 0 { 1 } else { 0 })
-                    }
+                    sayln!(
+                        "sweep: {} runs, {} with violations, {} stuck, {} failed as processes; {} and {}",
+                        out.cells.len(),
+                        t.unsafe_runs,
+                        t.stuck,
+                        t.process_failures,
+                        out.csv.display(),
+                        out.md.display()
+                    );
+                    ExitCode::from(t.exit_code())
                 }
                 Err(e) => fail(e),
             }

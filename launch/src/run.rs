@@ -4,9 +4,18 @@
 //! manifest, opens the embedded zenoh router (unless `--connect` names
 //! external ones), starts `etiquette world` and one `etiquette agent` per
 //! vehicle shortly before its arrival, reaps every child, merges the run
-//! record into `summary.json` and returns the verdict. Children are spawned
-//! with `kill_on_drop`, and on Ctrl-C or any failure every child still
-//! running is killed and reaped: no orphans.
+//! record into `summary.json`, judges its [`Outcome`] and returns it.
+//! Children are spawned with `kill_on_drop`, and on Ctrl-C or any failure
+//! every child still running is killed and reaped: no orphans.
+//!
+//! An agent that dies on its own (a signal, a panic, an abort, a non-zero
+//! exit) is treated like one killed by an injected `--crash`: the world
+//! brakes its vehicle when its liveliness token vanishes and the run goes
+//! on; the launcher records an `agent_died` event and the cause in
+//! `summary.lost_causes`, writes `summary.json` and `report.html`, and
+//! returns the outcome with the failure in [`RunOutcome::failures`] (the
+//! command then exits 2 after the verdict). Only a failure of the world
+//! (or of a spawn) leaves no record.
 
 use std::collections::BTreeMap;
 use std::future::Future;
@@ -24,6 +33,7 @@ use tokio::process::{Child, Command};
 use tokio::sync::mpsc;
 
 use crate::bus::{self, BusMode};
+use crate::outcome::{classify, Evidence, Outcome};
 use crate::summary::{summarize, Summary};
 
 /// Simulated seconds by which an agent is started before the world needs
@@ -177,10 +187,21 @@ impl Progress {
 /// How a run ended.
 #[derive(Debug)]
 pub struct RunOutcome {
-    /// The merged summary.
+    /// The merged summary; its `outcome` is the verdict.
     pub summary: Summary,
     /// Where the record is.
     pub run_dir: PathBuf,
+    /// Process failures that did not stop the record (an agent that died
+    /// on its own, one that did not exit when released): the run's record
+    /// and verdict stand, and the command exits 2 after printing them.
+    pub failures: Vec<String>,
+}
+
+impl RunOutcome {
+    /// The outcome.
+    pub fn outcome(&self) -> Outcome {
+        self.summary.outcome
+    }
 }
 
 /// A failure: bad input or a process failure (exit 2).
@@ -345,6 +366,11 @@ pub async fn run(
     };
     let mut fault_events: Vec<serde_json::Value> = Vec::new();
     let mut failures: Vec<String> = Vec::new();
+    // Agents that died on their own: id → cause; and why injected crashes
+    // were lost.
+    let mut died: BTreeMap<String, String> = BTreeMap::new();
+    let mut crash_causes: BTreeMap<String, String> = BTreeMap::new();
+    let mut last_t = 0.0_f64;
     let mut peak = 0usize;
     let mut shutdown = std::pin::pin!(shutdown);
     let spawn_lead_s = agent_ready_lead_s(&manifest) + SPAWN_MARGIN_S;
@@ -374,6 +400,7 @@ pub async fn run(
             status = world.wait() => break status.map_err(|e| e.to_string()),
             t = trx.recv() => {
                 let Some(t) = t else { continue };
+                last_t = t;
                 progress.update(t, agents.len(), next - agents.len(), &run_dir);
                 if let Err(e) = spawn_due(t, &mut agents, &mut next) {
                     failures.push(e);
@@ -391,6 +418,7 @@ pub async fn run(
                             fault_events.push(serde_json::json!({
                                 "k": k, "t": t, "event": "fault", "fault": "crash", "vehicle": id,
                             }));
+                            crash_causes.insert(id, format!("injected crash (SIGKILL) at {t:.1} s"));
                         }
                     } else {
                         i += 1;
@@ -403,7 +431,10 @@ pub async fn run(
                         Ok(Some(status)) => {
                             let (id, _) = agents.remove(k);
                             if !status.success() && !crashed(&id) {
-                                failures.push(format!("agent {id} exited with {status}"));
+                                tracing::warn!(id = %id, t, %status, "agent died: its vehicle is lost");
+                                let cause = format!("exited with {status}");
+                                fault_events.push(died_event(t, scenario.params.tick_s, &id, &cause));
+                                died.insert(id, cause);
                             }
                         }
                         _ => k += 1,
@@ -421,13 +452,22 @@ pub async fn run(
         }
     };
     progress.finish();
+    if world_status.is_err() {
+        // a spawn failed while the world ran: stop it before the agents
+        let _ = world.start_kill();
+        let _ = world.wait().await;
+    }
     // The world is done: every agent was released; reap them, killing any
     // that do not exit within the timeout.
     let deadline = tokio::time::Instant::now() + opts.agent_timeout;
     for (id, c) in agents.iter_mut() {
         match tokio::time::timeout_at(deadline, c.wait()).await {
             Ok(Ok(status)) if status.success() || crashed(id) => {}
-            Ok(Ok(status)) => failures.push(format!("agent {id} exited with {status}")),
+            Ok(Ok(status)) => {
+                let cause = format!("exited with {status}");
+                fault_events.push(died_event(last_t, scenario.params.tick_s, id, &cause));
+                died.insert(id.clone(), cause);
+            }
             _ => {
                 failures.push(format!("agent {id} did not exit; killed"));
             }
@@ -435,7 +475,16 @@ pub async fn run(
     }
     kill_all(&mut agents).await;
     let _ = session.close().await;
-    let world_status = world_status?;
+    for (id, cause) in &died {
+        failures.push(format!("agent {id} {cause}"));
+    }
+    let world_status = match world_status {
+        Ok(status) => status,
+        Err(e) => {
+            failures.push(e);
+            return Err(format!("process failure: {}", failures.join("; ")));
+        }
+    };
     if !world_status.success() {
         let log =
             std::fs::read_to_string(run_dir.join("logs").join("world.log")).unwrap_or_default();
@@ -444,8 +493,7 @@ pub async fn run(
             "world exited with {world_status}: {}",
             tail.into_iter().rev().collect::<Vec<_>>().join(" | ")
         ));
-    }
-    if !failures.is_empty() {
+        // no world.json: nothing to merge
         return Err(format!("process failure: {}", failures.join("; ")));
     }
     if !fault_events.is_empty() {
@@ -456,8 +504,21 @@ pub async fn run(
     let wall_s = started.elapsed().as_secs_f64();
     let mut extra = BTreeMap::new();
     extra.insert("peak_processes".to_owned(), serde_json::json!(peak + 1));
-    let summary = summarize(&run_dir, &manifest, wall_s, extra)
+    let mut summary = summarize(&run_dir, &manifest, wall_s, extra)
         .map_err(|e| format!("merging the run record: {e}"))?;
+    summary.lost_causes = summary
+        .lost
+        .iter()
+        .map(|id| {
+            let cause = died
+                .get(id)
+                .or_else(|| crash_causes.get(id))
+                .cloned()
+                .unwrap_or_else(|| "its liveliness token vanished".into());
+            (id.clone(), cause)
+        })
+        .collect();
+    summary.outcome = classify(&Evidence::of(&summary));
     std::fs::write(
         run_dir.join("summary.json"),
         serde_json::to_vec_pretty(&summary).map_err(|e| e.to_string())?,
@@ -468,5 +529,16 @@ pub async fn run(
     if let Err(e) = crate::report::write_report(&run_dir) {
         eprintln!("error: cannot write the report: {e}");
     }
-    Ok(RunOutcome { summary, run_dir })
+    Ok(RunOutcome {
+        summary,
+        run_dir,
+        failures,
+    })
+}
+
+/// The `agent_died` event of an agent that ended on its own at simulated
+/// time `t` (the launcher's latest clock tick).
+fn died_event(t: f64, tick_s: f64, id: &str, cause: &str) -> serde_json::Value {
+    let k = (t / tick_s).round() as u64;
+    serde_json::json!({"k": k, "t": t, "event": "agent_died", "id": id, "cause": cause})
 }

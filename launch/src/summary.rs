@@ -77,6 +77,24 @@ pub struct Summary {
     pub unresponsive_ticks: u64,
     /// Rejected messages by cause.
     pub rejected_messages: BTreeMap<String, u64>,
+    /// Of the `deadlocks`, those made only of lost vehicles and vehicles
+    /// stopped behind one (`world.json`).
+    pub deadlocks_behind_lost: u64,
+    /// Longest time (s) with vehicles driven by their agents in the network
+    /// and none leaving (`world.json`).
+    pub longest_no_progress_s: f64,
+    /// When the last vehicle left (s); `null` if none did.
+    pub last_done_s: Option<f64>,
+    /// Vehicles still queued outside the network when the run ended.
+    pub queued_outside_at_end: usize,
+    /// Most vehicles queued outside the network at once.
+    pub peak_queued_outside: usize,
+    /// Vehicles still in the network (driven or lost) when the run ended.
+    pub in_network_at_end: usize,
+    /// Why each lost vehicle was lost (set by the launcher, which saw its
+    /// agent end): `injected crash at 20 s`, `exited with signal: 9
+    /// (SIGKILL)`, ...
+    pub lost_causes: BTreeMap<String, String>,
     /// Anything else the launcher measured.
     #[serde(flatten)]
     pub extra: BTreeMap<String, Value>,
@@ -518,6 +536,13 @@ pub fn summarize(
         blocked,
         unresponsive_ticks: world["unresponsive"].as_u64().unwrap_or(0),
         rejected_messages: rejected,
+        deadlocks_behind_lost: world["deadlocks_behind_lost"].as_u64().unwrap_or(0),
+        longest_no_progress_s: world["longest_no_progress_s"].as_f64().unwrap_or(0.0),
+        last_done_s: world["last_done_s"].as_f64(),
+        queued_outside_at_end: world["queued_outside_at_end"].as_u64().unwrap_or(0) as usize,
+        peak_queued_outside: world["peak_queued_outside"].as_u64().unwrap_or(0) as usize,
+        in_network_at_end: world["in_network_at_end"].as_u64().unwrap_or(0) as usize,
+        lost_causes: BTreeMap::new(),
         extra,
     })
 }

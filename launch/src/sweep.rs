@@ -3,9 +3,13 @@
 //!
 //! Cells run `jobs` at a time, each with its own embedded router on its own
 //! free port and its own key prefix, into `<out>/drop<P>-delay<D>-seed<S>/`.
-//! `sweep.csv` has one row per cell and seed; `sweep.md` aggregates over
-//! seeds per `(drop, delay)` — the table a person reads. Progress goes to
-//! stderr: one line per finished cell (rewritten in place on a terminal).
+//! The other faults of [`SweepOptions::faults`] (`--jitter`, `--reorder`,
+//! `--duplicate`) apply to every cell. `sweep.csv` has one row per cell and
+//! seed, with the run's [`Outcome`]; `sweep.md` aggregates over seeds per
+//! `(drop, delay)` — the table a person reads, where a stuck run counts as
+//! failed. Progress goes to stderr: one line per finished cell (rewritten
+//! in place on a terminal). [`Tally::exit_code`] is the command's exit
+//! code.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -18,6 +22,9 @@ use etiquette_common::consensus::Policy;
 use etiquette_common::run::ClockMode;
 use tokio::sync::watch;
 
+use etiquette_common::scenario::Scenario;
+
+use crate::outcome::Outcome;
 use crate::run::{run, FaultOverrides, RunOptions};
 use crate::summary::Summary;
 
@@ -53,10 +60,76 @@ pub struct Cell {
     pub delay: f64,
     /// Seed.
     pub seed: u64,
-    /// The run's summary, or why it failed.
+    /// The run's summary, or why it failed with no record.
     pub result: Result<Summary, String>,
+    /// A process failure that left the record standing (an agent that
+    /// died on its own): the run has a summary and still failed.
+    pub process_failure: Option<String>,
     /// Where its record is.
     pub run_dir: PathBuf,
+}
+
+impl Cell {
+    /// The run failed as a process: no record, or an agent died on its own.
+    pub fn process_failed(&self) -> bool {
+        self.result.is_err() || self.process_failure.is_some()
+    }
+
+    /// The run's outcome, if it has a summary.
+    pub fn outcome(&self) -> Option<Outcome> {
+        self.result.as_ref().ok().map(|s| s.outcome)
+    }
+
+    /// Failed in the table's sense: as a process, or stuck.
+    pub fn failed(&self) -> bool {
+        self.process_failed() || self.outcome() == Some(Outcome::Stuck)
+    }
+}
+
+/// The counts a sweep's exit code is decided from.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Tally {
+    /// Runs that failed as processes.
+    pub process_failures: usize,
+    /// Runs with a separation violation.
+    pub unsafe_runs: usize,
+    /// Runs that were stuck.
+    pub stuck: usize,
+}
+
+impl Tally {
+    /// Counts `cells`.
+    pub fn of(cells: &[Cell]) -> Self {
+        let mut t = Self::default();
+        for c in cells {
+            if c.process_failed() {
+                t.process_failures += 1;
+            }
+            if c.result.as_ref().is_ok_and(|s| s.violations > 0) {
+                t.unsafe_runs += 1;
+            }
+            if c.outcome() == Some(Outcome::Stuck) {
+                t.stuck += 1;
+            }
+        }
+        t
+    }
+
+    /// `etiquette sweep`'s exit code: 2 when a run failed as a process
+    /// (bad input exits 2 before any run), else 1 when a run was unsafe,
+    /// else 3 when a run was stuck, else 0. Saturated, lost and disagreed
+    /// runs are what the table measures, not failures.
+    pub fn exit_code(&self) -> u8 {
+        if self.process_failures > 0 {
+            2
+        } else if self.unsafe_runs > 0 {
+            1
+        } else if self.stuck > 0 {
+            3
+        } else {
+            0
+        }
+    }
 }
 
 /// How a sweep ended.
@@ -68,6 +141,33 @@ pub struct SweepOutcome {
     pub csv: PathBuf,
     /// `sweep.md`.
     pub md: PathBuf,
+}
+
+impl SweepOutcome {
+    /// The counts of its cells.
+    pub fn tally(&self) -> Tally {
+        Tally::of(&self.cells)
+    }
+}
+
+/// Every cell's faults, validated before any run: a bad value is bad input
+/// (exit 2) once, not a failed run per cell.
+fn validate_cells(opts: &SweepOptions) -> Result<(), String> {
+    let scenario = Scenario::load(&opts.scenario).map_err(|e| e.to_string())?;
+    let origin = opts.scenario.display();
+    for &drop in &opts.drops {
+        for &delay in &opts.delays {
+            let mut f = opts.faults.clone();
+            f.drop = Some(drop);
+            f.delay = Some(delay);
+            let faults = f.apply(&scenario.faults);
+            faults
+                .validate()
+                .and_then(|()| faults.validate_lockstep())
+                .map_err(|e| format!("{origin}: {e}"))?;
+        }
+    }
+    Ok(())
 }
 
 /// A number as it appears in a directory name: `0.3` → `0.3`, `5` → `5`.
@@ -90,6 +190,7 @@ pub async fn sweep(
         }
     }
     let total = todo.len();
+    validate_cells(&opts)?;
     std::fs::create_dir_all(&opts.out)
         .map_err(|e| format!("cannot create {}: {e}", opts.out.display()))?;
     let queue = Arc::new(Mutex::new(todo.into_iter().rev().collect::<Vec<_>>()));
@@ -130,13 +231,24 @@ pub async fn sweep(
                 let stopped = async move {
                     let _ = rx.wait_for(|s| *s).await;
                 };
-                let result = run(ropts, stopped).await.map(|o| o.summary);
+                let (result, process_failure) = match run(ropts, stopped).await {
+                    Ok(o) => {
+                        let failure = (!o.failures.is_empty())
+                            .then(|| format!("process failure: {}", o.failures.join("; ")));
+                        (Ok(o.summary), failure)
+                    }
+                    Err(e) => (Err(e), None),
+                };
                 let Ok(mut d) = done.lock() else { break };
                 let line = match &result {
                     Ok(s) => format!(
-                        "drop {drop} delay {delay} seed {seed}: {} violations, agreement {}, {:.0} veh/h",
+                        "drop {drop} delay {delay} seed {seed}: {}{}, {} violations, pairwise agreement {}, {}/{} completed, {:.0} veh/h",
+                        s.outcome.name(),
+                        process_failure.as_deref().map_or(String::new(), |f| format!(" ({f})")),
                         s.violations,
-                        s.commit_agreement.map_or("n/a".into(), |a| format!("{a:.3}")),
+                        s.pairwise_agreement.map_or("n/a".into(), |a| format!("{a:.4}")),
+                        s.completed,
+                        s.vehicles,
                         s.throughput_veh_h
                     ),
                     Err(e) => format!("drop {drop} delay {delay} seed {seed}: FAILED: {e}"),
@@ -146,6 +258,7 @@ pub async fn sweep(
                     delay,
                     seed,
                     result,
+                    process_failure,
                     run_dir,
                 });
                 let n = d.len();
@@ -184,7 +297,7 @@ pub async fn sweep(
     });
     let csv = opts.out.join("sweep.csv");
     let md = opts.out.join("sweep.md");
-    write(&csv, &to_csv(&cells))?;
+    write(&csv, &to_csv(&opts, &cells))?;
     write(&md, &to_markdown(&opts, &cells))?;
     if let Err(e) = crate::report::write_sweep_html(&opts.out) {
         eprintln!("error: cannot write sweep.html: {e}");
@@ -203,52 +316,95 @@ fn write(path: &Path, text: &str) -> Result<(), String> {
     std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))
 }
 
-/// The CSV header; the row writer below follows it.
-pub const CSV_HEADER: &str = "drop,delay,seed,vehicles,completed,lost,blocked,violations,order_agreement,decisions,throughput_veh_h,mean_delay_s,p95_delay_s,min_separation_m,mean_batch_length,faults_injected,shield_ticks,wall_s,error,run_dir";
+/// The CSV header; the row writer below follows it. `order_agreement` is
+/// `commit_agreement` under its old name, kept while `sweep.html`
+/// ([`crate::report`]) reads it by that name.
+pub const CSV_HEADER: &str = "drop,delay,seed,outcome,vehicles,completed,queued_outside_at_end,in_network_at_end,lost,blocked,violations,pairwise_agreement,pair_ticks,group_agreement,disagreement_episodes,commit_agreement,order_agreement,decisions,deadlocks,longest_standstill_s,longest_no_progress_s,throughput_veh_h,mean_delay_s,p95_delay_s,min_separation_m,mean_batch_length,faults_injected,shield_ticks,jitter,reorder,duplicate,wall_s,error,run_dir";
 
-fn to_csv(cells: &[Cell]) -> String {
+/// A CSV field that may hold commas or quotes: quoted, `"` doubled.
+fn quoted(text: &str) -> String {
+    format!("\"{}\"", text.replace('"', "\"\""))
+}
+
+fn to_csv(opts: &SweepOptions, cells: &[Cell]) -> String {
+    let width = CSV_HEADER.split(',').count();
     let mut out = format!("{CSV_HEADER}\n");
+    let opt = |x: Option<f64>| x.map_or(String::new(), |v| format!("{v}"));
+    let f = &opts.faults;
     for c in cells {
-        let opt = |x: Option<f64>| x.map_or(String::new(), |v| format!("{v}"));
-        let row = match &c.result {
+        let mut row: Vec<String> = vec![c.drop.to_string(), c.delay.to_string(), c.seed.to_string()];
+        match &c.result {
             Ok(s) => {
                 let extra = |k: &str| s.extra.get(k).map_or(String::new(), |v| v.to_string());
-                format!(
-                    "{},{},{},{},{},{},{},{},{},{},{:.1},{:.3},{:.3},{},{:.3},{},{},{:.2},,{}",
-                    c.drop,
-                    c.delay,
-                    c.seed,
-                    s.vehicles,
-                    s.completed,
-                    s.lost.len(),
-                    s.blocked.len(),
-                    s.violations,
+                row.extend([
+                    s.outcome.name().to_owned(),
+                    s.vehicles.to_string(),
+                    s.completed.to_string(),
+                    s.queued_outside_at_end.to_string(),
+                    s.in_network_at_end.to_string(),
+                    s.lost.len().to_string(),
+                    s.blocked.len().to_string(),
+                    s.violations.to_string(),
+                    opt(s.pairwise_agreement),
+                    s.pair_ticks.to_string(),
+                    opt(s.group_agreement),
+                    s.disagreement_episodes.len().to_string(),
                     opt(s.commit_agreement),
-                    s.decisions,
-                    s.throughput_veh_h,
-                    s.mean_delay_s,
-                    s.p95_delay_s,
+                    opt(s.commit_agreement),
+                    s.decisions.to_string(),
+                    s.deadlocks.to_string(),
+                    format!("{:.1}", s.longest_standstill_s),
+                    format!("{:.1}", s.longest_no_progress_s),
+                    format!("{:.1}", s.throughput_veh_h),
+                    format!("{:.3}", s.mean_delay_s),
+                    format!("{:.3}", s.p95_delay_s),
                     opt(s.min_separation_m),
-                    s.mean_batch_length,
+                    format!("{:.3}", s.mean_batch_length),
                     extra("faults_injected"),
                     extra("shield_ticks"),
-                    s.wall_s,
-                    c.run_dir.display()
-                )
+                    opt(f.jitter),
+                    opt(f.reorder),
+                    opt(f.duplicate),
+                    format!("{:.2}", s.wall_s),
+                    c.process_failure.as_deref().map_or(String::new(), quoted),
+                ]);
             }
-            Err(e) => format!(
-                "{},{},{},,,,,,,,,,,,,,,,\"{}\",{}",
-                c.drop,
-                c.delay,
-                c.seed,
-                e.replace('"', "'"),
-                c.run_dir.display()
-            ),
-        };
-        out.push_str(&row);
+            Err(e) => {
+                // the metrics are missing; the faults and the error are not
+                row.resize(width - 6, String::new());
+                row.extend([opt(f.jitter), opt(f.reorder), opt(f.duplicate), String::new(), quoted(e)]);
+            }
+        }
+        row.push(c.run_dir.display().to_string());
+        out.push_str(&row.join(","));
         out.push('\n');
     }
     out
+}
+
+/// `mean / min` of some values, `n/a` if none.
+fn mean_min(xs: &[f64], decimals: usize) -> String {
+    if xs.is_empty() {
+        return "n/a".to_owned();
+    }
+    format!(
+        "{:.decimals$} / {:.decimals$}",
+        xs.iter().sum::<f64>() / xs.len() as f64,
+        xs.iter().copied().fold(f64::INFINITY, f64::min)
+    )
+}
+
+/// The outcomes of a cell's runs, counted: `3 ok, 2 saturated`.
+fn outcomes(list: &[&Cell]) -> String {
+    let mut n: BTreeMap<&str, usize> = BTreeMap::new();
+    for c in list {
+        let name = c.outcome().map_or("no record", Outcome::name);
+        *n.entry(name).or_default() += 1;
+    }
+    n.iter()
+        .map(|(name, k)| format!("{k} {name}"))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 fn to_markdown(opts: &SweepOptions, cells: &[Cell]) -> String {
@@ -259,24 +415,44 @@ fn to_markdown(opts: &SweepOptions, cells: &[Cell]) -> String {
             .or_default()
             .push(c);
     }
+    let f = &opts.faults;
+    let fixed: Vec<String> = [
+        ("jitter", f.jitter, " ticks"),
+        ("reorder", f.reorder, ""),
+        ("duplicate", f.duplicate, ""),
+    ]
+    .iter()
+    .filter_map(|(name, x, unit)| x.map(|x| format!("{name} {x}{unit}")))
+    .collect();
+    let fixed = if fixed.is_empty() {
+        String::new()
+    } else {
+        format!(" In every cell: {}.", fixed.join(", "))
+    };
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "# Sweep of {}\n\nSeeds {}..{}, policy {:?}, lockstep; every cell a real multi-process run. \
-         Per (drop, delay): violations summed over seeds, the other columns the mean over seeds \
-         (agreement also its minimum), min separation the minimum.\n",
+        "# Sweep of {}\n\nSeeds {}..{}, policy {:?}, lockstep; every cell a real multi-process run.{fixed} \
+         Per (drop, delay): violations and episodes summed over seeds, the agreements their mean and \
+         minimum, min separation the minimum, the other columns the mean over seeds. *Failed* counts \
+         the runs that failed as processes and the *stuck* ones (traffic stood still, or no vehicle \
+         left for a long time).\n",
         opts.scenario.display(),
         opts.seeds.0,
         opts.seeds.1,
         opts.policy
     );
-    out.push_str("| drop | delay (ticks) | runs | failed | violations | min separation (m) | order agreement (mean / min) | completed | throughput (veh/h) | mean delay (s) | shield ticks |\n");
+    out.push_str("| drop | delay (ticks) | runs | failed | stuck | outcomes | violations | min separation (m) | pairwise agreement (mean / min) | episodes | commit agreement (mean / min) | completed | throughput (veh/h) | mean delay (s) | shield ticks |\n");
     out.push_str(
-        "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
+        "| ---: | ---: | ---: | ---: | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
     );
     for list in groups.values() {
         let ok: Vec<&Summary> = list.iter().filter_map(|c| c.result.as_ref().ok()).collect();
-        let failed = list.len() - ok.len();
+        let failed = list.iter().filter(|c| c.failed()).count();
+        let stuck = list
+            .iter()
+            .filter(|c| c.outcome() == Some(Outcome::Stuck))
+            .count();
         let mean = |f: &dyn Fn(&Summary) -> f64| {
             if ok.is_empty() {
                 f64::NAN
@@ -284,16 +460,9 @@ fn to_markdown(opts: &SweepOptions, cells: &[Cell]) -> String {
                 ok.iter().map(|s| f(s)).sum::<f64>() / ok.len() as f64
             }
         };
-        let agree: Vec<f64> = ok.iter().filter_map(|s| s.commit_agreement).collect();
-        let agree_mean = if agree.is_empty() {
-            "n/a".to_owned()
-        } else {
-            format!(
-                "{:.3} / {:.3}",
-                agree.iter().sum::<f64>() / agree.len() as f64,
-                agree.iter().copied().fold(f64::INFINITY, f64::min)
-            )
-        };
+        let pairwise: Vec<f64> = ok.iter().filter_map(|s| s.pairwise_agreement).collect();
+        let commit: Vec<f64> = ok.iter().filter_map(|s| s.commit_agreement).collect();
+        let episodes: usize = ok.iter().map(|s| s.disagreement_episodes.len()).sum();
         let min_sep = ok
             .iter()
             .filter_map(|s| s.min_separation_m)
@@ -308,14 +477,18 @@ fn to_markdown(opts: &SweepOptions, cells: &[Cell]) -> String {
         });
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {} | {} | {:.2} | {} | {}/{} | {:.0} | {:.1} | {:.0} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {:.2} | {} | {} | {} | {}/{} | {:.0} | {:.1} | {:.0} |",
             list[0].drop,
             list[0].delay,
             list.len(),
             failed,
+            stuck,
+            outcomes(list),
             ok.iter().map(|s| s.violations).sum::<u64>(),
             min_sep,
-            agree_mean,
+            mean_min(&pairwise, 4),
+            episodes,
+            mean_min(&commit, 3),
             completed,
             vehicles,
             mean(&|s| s.throughput_veh_h),

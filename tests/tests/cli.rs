@@ -31,9 +31,14 @@ fn smoke_run_is_safe_agreed_and_complete() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(stdout.contains("SAFE and AGREED"), "{stdout}");
+    assert!(
+        stdout.contains("pairwise agreement") && stdout.contains("commit agreement"),
+        "{stdout}"
+    );
     let s = summary(&dir);
+    assert_eq!(s["outcome"], "ok");
     assert_eq!(s["violations"], 0);
-    assert_eq!(s["order_agreement"], 1.0);
+    assert_eq!(s["commit_agreement"], 1.0);
     assert!(s["decisions"].as_u64().unwrap() > 0);
     assert_eq!(s["completed"], s["vehicles"]);
     for field in [
@@ -41,7 +46,15 @@ fn smoke_run_is_safe_agreed_and_complete() {
         "completed",
         "violations",
         "min_separation_m",
-        "order_agreement",
+        "commit_agreement",
+        "pairwise_agreement",
+        "group_agreement",
+        "disagreement_episodes",
+        "outcome",
+        "queued_outside_at_end",
+        "in_network_at_end",
+        "longest_no_progress_s",
+        "lost_causes",
         "throughput_veh_h",
         "mean_delay_s",
         "p95_delay_s",
@@ -170,13 +183,16 @@ fn killed_agent_is_noticed_through_liveliness() {
         ],
         RUN_DEADLINE,
     );
-    let code = out.status.code();
-    assert!(
-        code == Some(0) || code == Some(1),
-        "{code:?}: {}",
+    // lost: exit 5, in its own words
+    assert_eq!(
+        out.status.code(),
+        Some(5),
+        "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    assert!(String::from_utf8_lossy(&out.stdout).starts_with("LOST"));
     let s = summary(&dir);
+    assert_eq!(s["outcome"], "lost");
     assert_eq!(s["lost"], serde_json::json!(["v0003"]));
     let events = std::fs::read_to_string(dir.join("events.jsonl")).unwrap();
     assert!(events
@@ -319,4 +335,84 @@ fn bad_snapshots_exit_2_naming_the_field() {
     );
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("missing.json"));
+}
+
+/// The smoke scenario with `drain_s` replaced, written into `dir`.
+fn smoke_with_drain(dir: &std::path::Path, drain_s: f64) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(repo().join("scenarios/cross-smoke.toml")).unwrap();
+    let changed = text.replace("drain_s = 120.0", &format!("drain_s = {drain_s:.1}"));
+    assert!(changed != text, "the smoke scenario changed shape");
+    let path = dir.join("smoke-drain.toml");
+    std::fs::write(&path, changed).unwrap();
+    path
+}
+
+#[test]
+fn a_drain_too_short_for_the_traffic_is_saturated_and_exits_4() {
+    // 3 s of drain: the last arrivals are still on the road when it ends
+    let dir = scratch("saturated");
+    let scenario = smoke_with_drain(&dir, 3.0);
+    let run_dir = dir.join("run");
+    let out = etiquette(
+        &[
+            "run",
+            scenario.to_str().unwrap(),
+            "--out",
+            run_dir.to_str().unwrap(),
+        ],
+        RUN_DEADLINE,
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(
+        out.status.code(),
+        Some(4),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.starts_with("SATURATED"), "{stdout}");
+    assert!(!stdout.contains("SAFE and AGREED"), "{stdout}");
+    let s = summary(&run_dir);
+    assert_eq!(s["outcome"], "saturated");
+    let n = |k: &str| s[k].as_u64().unwrap();
+    assert!(n("in_network_at_end") > 0, "{s}");
+    assert_eq!(
+        n("in_network_at_end") + n("queued_outside_at_end"),
+        n("vehicles") - n("completed"),
+        "every vehicle that did not leave is queued or on the road: {s}"
+    );
+    assert!(s["last_done_s"].as_f64().unwrap() > 0.0, "{s}");
+    assert!(leftovers(run_dir.to_str().unwrap()).is_empty());
+}
+
+#[test]
+fn a_vehicle_that_hears_nobody_leaves_traffic_stuck_and_exits_3() {
+    // v0003 is partitioned for the whole run: blind, it never commits, so
+    // it and the vehicles behind it stand before the zone for good; no
+    // agent was lost, so this is stuck, never "SAFE and AGREED"
+    let dir = scratch("stuck");
+    let out = etiquette(
+        &[
+            "run",
+            "scenarios/cross-smoke.toml",
+            "--partition",
+            "v0003@0..1000",
+            "--out",
+            dir.to_str().unwrap(),
+        ],
+        RUN_DEADLINE,
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(
+        out.status.code(),
+        Some(3),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.starts_with("STUCK"), "{stdout}");
+    let s = summary(&dir);
+    assert_eq!(s["outcome"], "stuck");
+    assert_eq!(s["violations"], 0, "{s}");
+    assert!(s["deadlocks"].as_u64().unwrap() > s["deadlocks_behind_lost"].as_u64().unwrap(), "{s}");
+    assert!(s["completed"].as_u64() < s["vehicles"].as_u64(), "{s}");
+    assert!(leftovers(dir.to_str().unwrap()).is_empty());
 }

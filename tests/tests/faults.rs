@@ -1,6 +1,8 @@
 //! Faults on the beacon channel and crashed agents, in real multi-process
 //! runs: whatever happens to agreement, separation holds and every vehicle
-//! that is not lost (or stuck behind a lost one) completes.
+//! that is not lost (or stuck behind a lost one) completes; an agent that
+//! dies on its own is lost like a crashed one, and the run's record is
+//! still written.
 
 #![allow(clippy::unwrap_used)] // in tests a failed unwrap is a failed test
 
@@ -10,8 +12,9 @@ use serde_json::Value;
 use support::{etiquette, leftovers, scratch, summary, RUN_DEADLINE};
 
 /// Runs the smoke scenario (seed 11) with `flags`; checks the verdict is a
-/// verdict (exit 0 or 1, never a failure), zero violations, every surviving
-/// vehicle completed, nothing left running; returns the summary.
+/// verdict — ok, disagreed or lost, its exit code the summary's outcome's,
+/// never unsafe, stuck, saturated or a failure — zero violations, every
+/// surviving vehicle completed, nothing left running; returns the summary.
 fn faulty_run(name: &str, flags: &[&str]) -> Value {
     let dir = scratch(name);
     let d = dir.to_str().unwrap();
@@ -26,12 +29,19 @@ fn faulty_run(name: &str, flags: &[&str]) -> Value {
     args.extend_from_slice(flags);
     let out = etiquette(&args, RUN_DEADLINE);
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        matches!(out.status.code(), Some(0 | 1)),
+    let s = summary(&dir);
+    let code = match s["outcome"].as_str() {
+        Some("ok") => 0,
+        Some("lost") => 5,
+        Some("disagreed") => 6,
+        other => panic!("{flags:?}: outcome {other:?}: {s}"),
+    };
+    assert_eq!(
+        out.status.code(),
+        Some(code),
         "{flags:?}: {:?}\n{stderr}",
         out.status
     );
-    let s = summary(&dir);
     assert_eq!(s["violations"], 0, "{flags:?}: {s}");
     assert!(s["min_separation_m"].as_f64().unwrap() >= 1.0, "{s}");
     let n = |k: &str| s[k].as_array().map_or(0, Vec::len) as u64;
@@ -131,7 +141,147 @@ fn a_crashed_agent_leaves_every_other_vehicle_safe() {
     // stays an obstacle, and its followers are blocked; the other road flows
     let s = faulty_run("crash", &["--crash", "v0004@20"]);
     assert_eq!(s["lost"], serde_json::json!(["v0004"]), "{s}");
+    assert_eq!(s["outcome"], "lost", "{s}");
+    let cause = s["lost_causes"]["v0004"].as_str().unwrap_or("");
+    assert!(cause.contains("injected crash"), "{s}");
     assert_eq!(faults_recorded(&s, "crash", "crash"), 1);
+}
+
+/// The agent processes of a run that `launcher` started: (pid, vehicle
+/// id), from `/proc` (the parent's pid, and `agent … --id <id>` on a
+/// command line naming `run_dir`).
+fn agents_of(launcher: u32, run_dir: &str) -> Vec<(u32, String)> {
+    let mut out = Vec::new();
+    let Ok(rd) = std::fs::read_dir("/proc") else {
+        return out;
+    };
+    for e in rd.flatten() {
+        let Some(pid) = e.file_name().to_str().and_then(|p| p.parse::<u32>().ok()) else {
+            continue;
+        };
+        let (Ok(cmd), Ok(stat)) = (
+            std::fs::read(e.path().join("cmdline")),
+            std::fs::read_to_string(e.path().join("stat")),
+        ) else {
+            continue;
+        };
+        // stat: pid (comm) state ppid ...; comm may hold spaces, not ')'
+        let fields: Vec<&str> = stat
+            .rsplit_once(')')
+            .map_or(Vec::new(), |(_, rest)| rest.split_whitespace().collect());
+        if fields.first() == Some(&"Z") {
+            continue; // exited already, not yet reaped
+        }
+        let ppid = fields.get(1).and_then(|p| p.parse::<u32>().ok());
+        let args: Vec<String> = String::from_utf8_lossy(&cmd)
+            .split('\0')
+            .map(str::to_owned)
+            .collect();
+        let is_agent = args.get(1).is_some_and(|a| a == "agent");
+        let names_dir = args.iter().any(|a| a == run_dir);
+        let id = args
+            .iter()
+            .position(|a| a == "--id")
+            .and_then(|i| args.get(i + 1));
+        if let (true, true, Some(launcher_pid), Some(id)) = (is_agent, names_dir, ppid, id) {
+            if launcher_pid == launcher {
+                out.push((pid, id.clone()));
+            }
+        }
+    }
+    out
+}
+
+/// Whether `trajectories.csv` of `run_dir` has a row of vehicle `id` (the
+/// world inserted it: it is driving in the network).
+fn on_the_road(run_dir: &std::path::Path, id: &str) -> bool {
+    let needle = format!(",{id},");
+    std::fs::read_to_string(run_dir.join("trajectories.csv")).is_ok_and(|t| t.contains(&needle))
+}
+
+#[test]
+fn an_agent_killed_from_outside_is_lost_and_the_record_is_written() {
+    use std::process::{Command, Stdio};
+    use std::time::{Duration, Instant};
+    let dir = scratch("sigkill");
+    let d = dir.to_str().unwrap().to_owned();
+    let child = Command::new(support::BIN)
+        .args(["run", "scenarios/cross-smoke.toml", "--seed", "11", "--out", &d])
+        .current_dir(support::repo())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let launcher = child.id();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(child.wait_with_output());
+    });
+    // wait (bounded) for an agent of this run whose vehicle is on the road
+    // — the latest to enter, the likeliest to be driving still — and kill
+    // it; the file and the process list are polled, there being no event
+    // to await across processes
+    let deadline = Instant::now() + Duration::from_secs(120);
+    let id = loop {
+        let found = agents_of(launcher, &d)
+            .into_iter()
+            .filter(|(_, id)| on_the_road(&dir, id))
+            .max_by(|a, b| a.1.cmp(&b.1));
+        if let Some((pid, id)) = found {
+            let killed = Command::new("kill")
+                .args(["-9", &pid.to_string()])
+                .status()
+                .unwrap();
+            if killed.success() {
+                break id;
+            }
+        }
+        assert!(
+            Instant::now() < deadline,
+            "no agent of the run was seen driving within 120 s"
+        );
+        assert!(
+            rx.try_recv().is_err(),
+            "the run ended before an agent could be killed"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let out = match rx.recv_timeout(RUN_DEADLINE) {
+        Ok(out) => out.unwrap(),
+        Err(_) => {
+            let _ = Command::new("kill")
+                .args(["-9", &launcher.to_string()])
+                .status();
+            panic!("the run did not finish within {RUN_DEADLINE:?}");
+        }
+    };
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    // the process failure decides the exit code, after the verdict
+    assert_eq!(out.status.code(), Some(2), "{stdout}\n{stderr}");
+    assert!(stdout.starts_with("LOST"), "{stdout}");
+    assert!(stderr.contains("process failure") && stderr.contains(&id), "{stderr}");
+    assert!(dir.join("report.html").is_file(), "no report.html");
+    let s = summary(&dir);
+    assert_eq!(s["violations"], 0, "{s}");
+    assert_eq!(s["outcome"], "lost", "{s}");
+    assert!(
+        s["lost"].as_array().unwrap().iter().any(|x| x == id.as_str()),
+        "{id} not lost: {s}"
+    );
+    let cause = s["lost_causes"][id.as_str()].as_str().unwrap_or("");
+    assert!(cause.contains("SIGKILL"), "cause of {id}: {cause:?}");
+    let events = std::fs::read_to_string(dir.join("events.jsonl")).unwrap();
+    assert!(
+        events
+            .lines()
+            .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+            .any(|e| e["event"] == "agent_died" && e["id"] == id.as_str()),
+        "no agent_died event for {id}"
+    );
+    assert!(leftovers(&d).is_empty(), "processes outlived the run");
 }
 
 #[test]

@@ -6,7 +6,7 @@
 //!    the entrance is clear and their agent's liveliness token is up (a
 //!    blocked entrance queues them outside the arm);
 //! 2. publish every vehicle's odometry to its agent — with what its range
-//!    sensor sees ahead on its path, across routes that share it ([`leads`])
+//!    sensor sees ahead on its path, across routes that share it ([`ahead`])
 //!    — then the tick;
 //! 3. lockstep: wait for every active agent's command for this tick (an
 //!    agent whose token vanishes is *lost*: the world brakes its vehicle,
@@ -15,8 +15,11 @@
 //!    wall-clock tick and use the latest commands;
 //! 4. integrate every vehicle exactly ([`etiquette_common::dynamics::step`]);
 //! 5. watch for a standstill (vehicles in the network, none moving, for
-//!    [`DEADLOCK_S`]: a `deadlock` event), record zone entries and exits
-//!    (each zone with the route's own entry and exit), completions, and the
+//!    [`DEADLOCK_S`]: a `deadlock` event, which says whether it is made only
+//!    of lost vehicles and those stopped behind them), record zone entries
+//!    and exits (each zone with the route's own entry and exit),
+//!    completions, the time without any (while driven vehicles are in the
+//!    network: [`WorldReport::longest_no_progress_s`]), and the
 //!    ε-separation check over every pair (a spatial grid, not O(N²));
 //! 6. write one trajectory row per vehicle.
 //!
@@ -86,6 +89,27 @@ pub struct WorldReport {
     /// Longest time (s) during which vehicles were in the network and none
     /// moved.
     pub longest_standstill_s: f64,
+    /// Of the `deadlocks`, those made only of lost vehicles and vehicles
+    /// stopped behind one (each vehicle driven by its agent has, ahead on
+    /// its path, a chain of vehicles ending at a lost one at rest): the
+    /// loss, not the traffic, stopped them.
+    pub deadlocks_behind_lost: u64,
+    /// Longest time (s) during which vehicles driven by their agents — not
+    /// lost, not stopped behind a lost one — were in the network and none
+    /// left it. Unlike a standstill it also sees traffic that creeps but
+    /// never gets out.
+    pub longest_no_progress_s: f64,
+    /// When the last vehicle left the network (s); `null` if none did.
+    pub last_done_s: Option<f64>,
+    /// Vehicles whose arrival time had come but that were still queued
+    /// outside the network (their entrance never cleared) when the run
+    /// ended.
+    pub queued_outside_at_end: usize,
+    /// Most vehicles queued outside the network at once (arrival time
+    /// come, not yet inserted).
+    pub peak_queued_outside: usize,
+    /// Vehicles still in the network when the run ended (driven or lost).
+    pub in_network_at_end: usize,
 }
 
 /// How long (s of simulated time) vehicles must all stand still, with at
@@ -97,6 +121,14 @@ pub const DEADLOCK_S: f64 = 20.0;
 
 /// Below this speed (m/s) a vehicle stands still.
 const STILL_MPS: f64 = 0.01;
+
+/// Agents' liveliness tokens: those up now, and those that vanished before
+/// their vehicle entered the network (it enters lost, see [`run`]).
+#[derive(Debug, Default)]
+struct Tokens {
+    up: BTreeSet<VehicleId>,
+    gone_before_entry: BTreeSet<VehicleId>,
+}
 
 /// A standstill being watched: since when (s), and whether it was recorded.
 #[derive(Debug, Default)]
@@ -267,7 +299,7 @@ pub async fn run(
     writeln!(rec.traj, "k,t,id,route,s,v,a,x,y,heading")?;
 
     let mut report = WorldReport::default();
-    let mut alive: BTreeSet<VehicleId> = BTreeSet::new();
+    let mut tokens = Tokens::default();
     let mut vehicles: Vec<Vehicle> = Vec::new();
     let mut index: BTreeMap<VehicleId, usize> = BTreeMap::new();
     // Arrivals not yet inserted, per entry lane (routes that start at the
@@ -280,6 +312,8 @@ pub async fn run(
         }
     }
     let mut stall = Stall::default();
+    // since when (s) driven vehicles have been in the network and none left
+    let mut no_progress_since: Option<f64> = None;
     let cell = (p.length_m.hypot(p.width_m) + p.epsilon_m).max(m.scenario.sensing.cell_m);
     let mut shutdown = std::pin::pin!(shutdown);
     let mut ticker = tokio::time::interval(Duration::from_secs_f64(dt));
@@ -290,7 +324,7 @@ pub async fn run(
         let t = k as f64 * dt;
         drain(
             &mut rx,
-            &mut alive,
+            &mut tokens,
             &mut vehicles,
             &index,
             &mut report,
@@ -303,10 +337,12 @@ pub async fn run(
         let due_by = t + ready_lead_s;
         for a in queues.iter().flatten().filter(|a| a.time_s <= due_by) {
             let deadline = tokio::time::Instant::now() + cfg.agent_timeout;
-            while !alive.contains(&a.id) {
+            // an agent that came up and died before its vehicle entered
+            // does not hold the clock: its vehicle enters lost
+            while !tokens.up.contains(&a.id) && !tokens.gone_before_entry.contains(&a.id) {
                 tokio::select! {
                     msg = rx.recv() => match msg {
-                        Some(msg) => apply(msg, &mut alive, &mut vehicles, &index, &mut report, k, None),
+                        Some(msg) => apply(msg, &mut tokens, &mut vehicles, &index, &mut report, k, None),
                         None => return Err(WorldError::Bus("inbound channel closed".into())),
                     },
                     _ = tokio::time::sleep_until(deadline) => return Err(WorldError::AgentMissing(a.id.to_string())),
@@ -335,6 +371,9 @@ pub async fn run(
                     .iter()
                     .map(|z| (z.zone, z.member, false, false))
                     .collect();
+                // its agent came up and died while it queued: it enters
+                // as any lost vehicle is, braked and beaconed by the world
+                let lost = tokens.gone_before_entry.contains(&a.id);
                 index.insert(a.id.clone(), vehicles.len());
                 vehicles.push(Vehicle {
                     id: a.id.clone(),
@@ -344,7 +383,7 @@ pub async fn run(
                         v: a.speed_mps,
                         a: 0.0,
                     },
-                    status: Status::Active,
+                    status: if lost { Status::Lost } else { Status::Active },
                     cmd: None,
                     zones,
                     done_sent: false,
@@ -352,11 +391,31 @@ pub async fn run(
                 });
                 report.inserted += 1;
                 rec.event(k, t, "spawn", json!({"id": a.id, "route": r, "arrival_s": a.time_s, "speed_mps": a.speed_mps}))?;
+                if lost {
+                    report.lost.push(a.id.to_string());
+                    tracing::warn!(id = %a.id, "agent lost before its vehicle entered: braking it");
+                    rec.event(k, t, "agent_lost", json!({"id": a.id, "s": 0.0, "v": a.speed_mps, "before_entry": true}))?;
+                }
                 q.pop_front();
             }
         }
+        let queued_now = queues
+            .iter()
+            .flatten()
+            .filter(|a| a.time_s <= t + 1e-9)
+            .count();
+        report.peak_queued_outside = report.peak_queued_outside.max(queued_now);
         // 2. odometry, then the clock
-        let leads = leads(&vehicles, &road, &p);
+        let ahead = ahead(&vehicles, &road, &p);
+        let leads: Vec<Option<Lead>> = ahead
+            .iter()
+            .map(|a| {
+                a.map(|(gap_m, j)| Lead {
+                    gap_m,
+                    v: vehicles[j].state.v,
+                })
+            })
+            .collect();
         for (v, lead) in vehicles.iter_mut().zip(leads) {
             if v.status == Status::Done && v.done_sent {
                 continue;
@@ -427,6 +486,11 @@ pub async fn run(
             }
             report.ticks = k;
             report.sim_s = round6(t);
+            report.queued_outside_at_end = queues.iter().map(VecDeque::len).sum();
+            report.in_network_at_end = vehicles
+                .iter()
+                .filter(|v| v.status != Status::Done)
+                .count();
             break;
         }
         // 3. commands
@@ -442,7 +506,7 @@ pub async fn run(
                     }
                     tokio::select! {
                         msg = rx.recv() => match msg {
-                            Some(msg) => apply(msg, &mut alive, &mut vehicles, &index, &mut report, k, Some(&mut rec)),
+                            Some(msg) => apply(msg, &mut tokens, &mut vehicles, &index, &mut report, k, Some(&mut rec)),
                             None => return Err(WorldError::Bus("inbound channel closed".into())),
                         },
                         _ = tokio::time::sleep_until(deadline) => {
@@ -462,7 +526,7 @@ pub async fn run(
                 }
                 drain(
                     &mut rx,
-                    &mut alive,
+                    &mut tokens,
                     &mut vehicles,
                     &index,
                     &mut report,
@@ -495,10 +559,21 @@ pub async fn run(
             if !stall.recorded && t1 - since >= DEADLOCK_S - 1e-9 {
                 stall.recorded = true;
                 report.deadlocks += 1;
+                // nothing moves: the chains of vehicles ahead are as they
+                // were at the odometry
+                let behind = behind_lost(&vehicles, &ahead);
+                let only_lost = vehicles
+                    .iter()
+                    .zip(&behind)
+                    .all(|(v, &b)| v.status != Status::Active || b);
+                if only_lost {
+                    report.deadlocks_behind_lost += 1;
+                }
                 let who: Vec<_> = vehicles
                     .iter()
-                    .filter(|v| v.status != Status::Done)
-                    .map(|v| json!({"id": v.id, "route": v.route, "s": round6(v.state.s), "lost": v.status == Status::Lost}))
+                    .zip(&behind)
+                    .filter(|(v, _)| v.status != Status::Done)
+                    .map(|(v, &b)| json!({"id": v.id, "route": v.route, "s": round6(v.state.s), "lost": v.status == Status::Lost, "behind_lost": b}))
                     .collect();
                 tracing::warn!(
                     t = t1,
@@ -509,12 +584,13 @@ pub async fn run(
                     k + 1,
                     t1,
                     "deadlock",
-                    json!({"since": round6(since), "vehicles": who}),
+                    json!({"since": round6(since), "behind_lost": only_lost, "vehicles": who}),
                 )?;
             }
         } else {
             stall = Stall::default();
         }
+        let mut left = false;
         for v in vehicles.iter_mut() {
             if v.status == Status::Done {
                 continue;
@@ -543,8 +619,26 @@ pub async fn run(
             if v.state.s - p.length_m > len {
                 v.status = Status::Done;
                 report.completed += 1;
+                report.last_done_s = Some(round6(t1));
+                left = true;
                 rec.event(k + 1, t1, "done", json!({"id": v.id}))?;
             }
+        }
+        // progress: the time since a vehicle last left, while vehicles
+        // driven by their agents (not stopped behind a lost one) are in
+        // the network
+        let behind = behind_lost(&vehicles, &ahead);
+        let waiting = vehicles
+            .iter()
+            .zip(&behind)
+            .any(|(v, &b)| v.status == Status::Active && !b);
+        no_progress_since = match (waiting, left) {
+            (false, _) => None,
+            (true, true) => Some(t1),
+            (true, false) => Some(no_progress_since.unwrap_or(t1)),
+        };
+        if let Some(since) = no_progress_since {
+            report.longest_no_progress_s = report.longest_no_progress_s.max(round6(t1 - since));
         }
         let present: Vec<(VehicleId, Footprint)> = vehicles
             .iter()
@@ -619,7 +713,8 @@ pub async fn run(
     Ok(report)
 }
 
-/// What each vehicle's forward range sensor sees: the nearest vehicle
+/// What each vehicle's forward range sensor sees (as the gap and the index
+/// of the vehicle seen): the nearest vehicle
 /// still on the road ahead of it on its path, within [`LEAD_RANGE_M`]. Its
 /// path is its route, and anything on another route that shares the stretch
 /// ahead: one entry lane before its split (and just after, while the two
@@ -627,7 +722,11 @@ pub async fn run(
 /// merge ([`RunRoad::gap_ahead`]). A vehicle still converging on a merge
 /// from the other branch is not ahead on the path; the merge's zone keeps
 /// the two apart until it has joined.
-fn leads(vehicles: &[Vehicle], road: &RunRoad, p: &etiquette_common::Params) -> Vec<Option<Lead>> {
+fn ahead(
+    vehicles: &[Vehicle],
+    road: &RunRoad,
+    p: &etiquette_common::Params,
+) -> Vec<Option<(f64, usize)>> {
     let present: Vec<usize> = (0..vehicles.len())
         .filter(|&i| vehicles[i].status != Status::Done)
         .collect();
@@ -648,12 +747,34 @@ fn leads(vehicles: &[Vehicle], road: &RunRoad, p: &etiquette_common::Params) -> 
                 best = Some((gap, j));
             }
         }
-        out[i] = best.map(|(gap_m, j)| Lead {
-            gap_m,
-            v: vehicles[j].state.v,
-        });
+        out[i] = best;
     }
     out
+}
+
+/// Which vehicles are stopped behind a lost one: following what each one's
+/// range sensor sees ahead (`ahead`, from [`ahead`]), vehicle by vehicle,
+/// the chain ends at a lost vehicle at rest. Lost vehicles themselves are
+/// not behind one.
+fn behind_lost(vehicles: &[Vehicle], ahead: &[Option<(f64, usize)>]) -> Vec<bool> {
+    (0..vehicles.len())
+        .map(|i| {
+            if vehicles[i].status != Status::Active {
+                return false;
+            }
+            let mut j = ahead.get(i).copied().flatten().map(|(_, j)| j);
+            // at most one step per vehicle: a chain cannot be longer
+            for _ in 0..vehicles.len() {
+                let Some(l) = j else { return false };
+                let lead = &vehicles[l];
+                if lead.status == Status::Lost && lead.state.v <= STILL_MPS {
+                    return true;
+                }
+                j = ahead.get(l).copied().flatten().map(|(_, j)| j);
+            }
+            false
+        })
+        .collect()
 }
 
 /// A vehicle whose agent is gone: brake to a stop before its next conflict
@@ -684,7 +805,7 @@ fn lost_vehicle_accel(v: &Vehicle, p: &etiquette_common::Params) -> f64 {
 
 fn drain(
     rx: &mut mpsc::UnboundedReceiver<Inbound>,
-    alive: &mut BTreeSet<VehicleId>,
+    tokens: &mut Tokens,
     vehicles: &mut [Vehicle],
     index: &BTreeMap<VehicleId, usize>,
     report: &mut WorldReport,
@@ -692,13 +813,13 @@ fn drain(
     mut rec: Option<&mut Record>,
 ) {
     while let Ok(msg) = rx.try_recv() {
-        apply(msg, alive, vehicles, index, report, k, rec.as_deref_mut());
+        apply(msg, tokens, vehicles, index, report, k, rec.as_deref_mut());
     }
 }
 
 fn apply(
     msg: Inbound,
-    alive: &mut BTreeSet<VehicleId>,
+    tokens: &mut Tokens,
     vehicles: &mut [Vehicle],
     index: &BTreeMap<VehicleId, usize>,
     report: &mut WorldReport,
@@ -721,11 +842,14 @@ fn apply(
         }
         Inbound::Alive(id, up) => {
             if up {
-                alive.insert(id);
+                tokens.up.insert(id);
             } else {
-                alive.remove(&id);
-                if let Some(v) = index.get(&id).and_then(|&i| vehicles.get_mut(i)) {
-                    if v.status == Status::Active {
+                tokens.up.remove(&id);
+                match index.get(&id).and_then(|&i| vehicles.get_mut(i)) {
+                    None => {
+                        tokens.gone_before_entry.insert(id);
+                    }
+                    Some(v) if v.status == Status::Active => {
                         v.status = Status::Lost;
                         report.lost.push(id.to_string());
                         tracing::warn!(id = %id, "agent lost: braking its vehicle");
@@ -739,6 +863,7 @@ fn apply(
                             );
                         }
                     }
+                    Some(_) => {}
                 }
             }
         }
