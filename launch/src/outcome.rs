@@ -37,10 +37,11 @@ use crate::summary::Summary;
 /// may be in the network with none of them leaving before the run is
 /// *stuck*, even if something still moves (a creep, a crawl up to a line
 /// and back to rest). 180 s: above the max-wait rule's 120 s (after which
-/// a waiting vehicle goes first at every zone) plus the time the longest
-/// shipped route takes at a crawl, so that a run that merely waits its
-/// turn never trips it; the longest measured in healthy runs is well below
-/// (see `README.md`, "`etiquette run`").
+/// a waiting vehicle goes first at every zone) plus the time a long route
+/// takes, so that a run that merely waits its turn never trips it.
+/// Measured in clean runs (seed 1): 13.3 s on `cross-paper` and
+/// `cross-saturated`, 28.0 s on `b3d/jnc02`, 35.7 s on `b3d/jnc07`, 52.5 s
+/// on `b3d/hwy09` (its first vehicle's way along the road).
 pub const NO_PROGRESS_S: f64 = 180.0;
 
 /// The outcome of a run. Each has its own words in the verdict and its own
@@ -288,13 +289,7 @@ mod tests {
                 },
                 Outcome::Stuck,
             ),
-            (
-                Evidence {
-                    lost: 1,
-                    ..clean()
-                },
-                Outcome::Lost,
-            ),
+            (Evidence { lost: 1, ..clean() }, Outcome::Lost),
             (
                 Evidence {
                     blocked: 2,

@@ -332,7 +332,8 @@ fn to_csv(opts: &SweepOptions, cells: &[Cell]) -> String {
     let opt = |x: Option<f64>| x.map_or(String::new(), |v| format!("{v}"));
     let f = &opts.faults;
     for c in cells {
-        let mut row: Vec<String> = vec![c.drop.to_string(), c.delay.to_string(), c.seed.to_string()];
+        let mut row: Vec<String> =
+            vec![c.drop.to_string(), c.delay.to_string(), c.seed.to_string()];
         match &c.result {
             Ok(s) => {
                 let extra = |k: &str| s.extra.get(k).map_or(String::new(), |v| v.to_string());
@@ -372,7 +373,13 @@ fn to_csv(opts: &SweepOptions, cells: &[Cell]) -> String {
             Err(e) => {
                 // the metrics are missing; the faults and the error are not
                 row.resize(width - 6, String::new());
-                row.extend([opt(f.jitter), opt(f.reorder), opt(f.duplicate), String::new(), quoted(e)]);
+                row.extend([
+                    opt(f.jitter),
+                    opt(f.reorder),
+                    opt(f.duplicate),
+                    String::new(),
+                    quoted(e),
+                ]);
             }
         }
         row.push(c.run_dir.display().to_string());
@@ -514,4 +521,95 @@ pub fn parse_seeds(s: &str) -> Result<(u64, u64), String> {
         return Err(format!("{s:?}: expected A <= B and at most 10000 seeds"));
     }
     Ok((a, b))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn opts() -> SweepOptions {
+        SweepOptions {
+            scenario: PathBuf::from("scenarios/cross-paper.toml"),
+            drops: vec![0.3],
+            delays: vec![5.0],
+            seeds: (1, 1),
+            jobs: 1,
+            out: PathBuf::from("/tmp/unused"),
+            policy: Policy::LeastAction,
+            faults: FaultOverrides {
+                jitter: Some(5.0),
+                reorder: Some(0.2),
+                ..FaultOverrides::default()
+            },
+            agent_timeout: std::time::Duration::from_secs(10),
+        }
+    }
+
+    fn failed_cell(error: &str) -> Cell {
+        Cell {
+            drop: 0.3,
+            delay: 5.0,
+            seed: 1,
+            result: Err(error.to_owned()),
+            process_failure: None,
+            run_dir: PathBuf::from("sweeps/x/drop0.3-delay5-seed1"),
+        }
+    }
+
+    #[test]
+    fn a_failed_row_has_every_column_and_sweep_html_reads_the_header() {
+        let csv = to_csv(&opts(), &[failed_cell("world exited, \"badly\", twice")]);
+        let rows = crate::report::sweep::parse_sweep(&csv, Path::new("sweep.csv"));
+        let rows = match rows {
+            Ok(r) => r,
+            Err(e) => panic!("{e}\n{csv}"),
+        };
+        assert_eq!(rows.len(), 1);
+        assert!(rows[0].failed);
+        assert_eq!((rows[0].drop, rows[0].delay, rows[0].seed), (0.3, 5.0, 1));
+        for column in [
+            "outcome",
+            "pairwise_agreement",
+            "group_agreement",
+            "disagreement_episodes",
+            "commit_agreement",
+            "jitter",
+        ] {
+            assert!(CSV_HEADER.split(',').any(|c| c == column), "{column}");
+        }
+    }
+
+    #[test]
+    fn the_exit_code_puts_process_failures_then_violations_then_stuck_runs() {
+        let t = |process_failures, unsafe_runs, stuck| {
+            Tally {
+                process_failures,
+                unsafe_runs,
+                stuck,
+            }
+            .exit_code()
+        };
+        assert_eq!(t(0, 0, 0), 0);
+        assert_eq!(t(0, 0, 2), 3);
+        assert_eq!(t(0, 1, 2), 1);
+        assert_eq!(t(1, 1, 2), 2);
+        let cells = [failed_cell("x")];
+        assert_eq!(Tally::of(&cells).exit_code(), 2);
+        assert!(cells[0].failed());
+    }
+
+    #[test]
+    fn the_table_names_the_faults_of_every_cell_and_counts_failures() {
+        let md = to_markdown(&opts(), &[failed_cell("x")]);
+        assert!(
+            md.contains("In every cell: jitter 5 ticks, reorder 0.2."),
+            "{md}"
+        );
+        assert!(
+            md.contains("| stuck |") && md.contains("pairwise agreement"),
+            "{md}"
+        );
+        // drop, delay, runs, failed, stuck, outcomes
+        assert!(md.contains("| 0.3 | 5 | 1 | 1 | 0 | 1 no record |"), "{md}");
+    }
 }

@@ -412,7 +412,10 @@ fn a_vehicle_that_hears_nobody_leaves_traffic_stuck_and_exits_3() {
     let s = summary(&dir);
     assert_eq!(s["outcome"], "stuck");
     assert_eq!(s["violations"], 0, "{s}");
-    assert!(s["deadlocks"].as_u64().unwrap() > s["deadlocks_behind_lost"].as_u64().unwrap(), "{s}");
+    assert!(
+        s["deadlocks"].as_u64().unwrap() > s["deadlocks_behind_lost"].as_u64().unwrap(),
+        "{s}"
+    );
     assert!(s["completed"].as_u64() < s["vehicles"].as_u64(), "{s}");
     assert!(leftovers(dir.to_str().unwrap()).is_empty());
 }

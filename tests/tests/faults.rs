@@ -206,7 +206,14 @@ fn an_agent_killed_from_outside_is_lost_and_the_record_is_written() {
     let dir = scratch("sigkill");
     let d = dir.to_str().unwrap().to_owned();
     let child = Command::new(support::BIN)
-        .args(["run", "scenarios/cross-smoke.toml", "--seed", "11", "--out", &d])
+        .args([
+            "run",
+            "scenarios/cross-smoke.toml",
+            "--seed",
+            "11",
+            "--out",
+            &d,
+        ])
         .current_dir(support::repo())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -262,13 +269,20 @@ fn an_agent_killed_from_outside_is_lost_and_the_record_is_written() {
     // the process failure decides the exit code, after the verdict
     assert_eq!(out.status.code(), Some(2), "{stdout}\n{stderr}");
     assert!(stdout.starts_with("LOST"), "{stdout}");
-    assert!(stderr.contains("process failure") && stderr.contains(&id), "{stderr}");
+    assert!(
+        stderr.contains("process failure") && stderr.contains(&id),
+        "{stderr}"
+    );
     assert!(dir.join("report.html").is_file(), "no report.html");
     let s = summary(&dir);
     assert_eq!(s["violations"], 0, "{s}");
     assert_eq!(s["outcome"], "lost", "{s}");
     assert!(
-        s["lost"].as_array().unwrap().iter().any(|x| x == id.as_str()),
+        s["lost"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|x| x == id.as_str()),
         "{id} not lost: {s}"
     );
     let cause = s["lost_causes"][id.as_str()].as_str().unwrap_or("");

@@ -394,7 +394,12 @@ pub async fn run(
                 if lost {
                     report.lost.push(a.id.to_string());
                     tracing::warn!(id = %a.id, "agent lost before its vehicle entered: braking it");
-                    rec.event(k, t, "agent_lost", json!({"id": a.id, "s": 0.0, "v": a.speed_mps, "before_entry": true}))?;
+                    rec.event(
+                        k,
+                        t,
+                        "agent_lost",
+                        json!({"id": a.id, "s": 0.0, "v": a.speed_mps, "before_entry": true}),
+                    )?;
                 }
                 q.pop_front();
             }
@@ -487,10 +492,7 @@ pub async fn run(
             report.ticks = k;
             report.sim_s = round6(t);
             report.queued_outside_at_end = queues.iter().map(VecDeque::len).sum();
-            report.in_network_at_end = vehicles
-                .iter()
-                .filter(|v| v.status != Status::Done)
-                .count();
+            report.in_network_at_end = vehicles.iter().filter(|v| v.status != Status::Done).count();
             break;
         }
         // 3. commands
