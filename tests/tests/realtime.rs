@@ -92,14 +92,16 @@ fn a_realtime_run_ends_with_a_safe_verdict() {
 #[test]
 fn a_realtime_run_with_dropped_and_delayed_beacons_is_safe_and_complete() {
     let dir = scratch("realtime-faults");
-    // a third of the beacons lost, the rest 200–350 ms late (2–3.5 ticks):
+    // a third of the beacons lost, the rest 500–800 ms late (5–8 ticks):
     // the shield proves others stoppable from stamps that much older, plus
-    // its allowance for a realtime command applied late (3 ticks)
-    let scenario = short_smoke(&dir, 10.0, 30.0);
+    // its allowance for a realtime command applied late (3 ticks). The run
+    // ends when the last vehicle is out (about 35 s here); the 40 s of
+    // drain are a margin, not wall time
+    let scenario = short_smoke(&dir, 10.0, 40.0);
     let s = realtime_run(
         &dir,
         &scenario,
-        &["--drop", "0.3", "--delay", "200", "--jitter", "150"],
+        &["--drop", "0.3", "--delay", "500", "--jitter", "300"],
     );
     assert_eq!(s["violations"], 0, "{s}");
     assert!(s["min_separation_m"].as_f64().unwrap() >= 1.0, "{s}");
