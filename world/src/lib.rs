@@ -4,7 +4,8 @@
 //! 1. insert the vehicles whose arrival time has come, one per entry lane
 //!    at a time (routes that start at the same point share one queue), once
 //!    the entrance is clear and their agent's liveliness token is up (a
-//!    blocked entrance queues them outside the arm);
+//!    blocked entrance queues them outside the arm; a vehicle whose agent's
+//!    token came up and vanished while it queued enters lost);
 //! 2. publish every vehicle's odometry to its agent — with what its range
 //!    sensor sees ahead on its path, across routes that share it ([`ahead`])
 //!    — then the tick;
@@ -115,8 +116,9 @@ pub struct WorldReport {
 /// How long (s of simulated time) vehicles must all stand still, with at
 /// least one of them driven by its agent, before the world calls it a
 /// deadlock. 20 s: far longer than any wait the rules ask of a vehicle
-/// whose way is clear, and shorter than the max-wait rule's 30 s, which
-/// would resolve some such standstills (see the agent's documentation).
+/// whose way is clear, and shorter than the max-wait rule's 120 s
+/// (`Params::max_wait_s`), which would resolve some such standstills (see
+/// the agent's documentation).
 pub const DEADLOCK_S: f64 = 20.0;
 
 /// Below this speed (m/s) a vehicle stands still.
@@ -869,5 +871,46 @@ fn apply(
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn vehicle(id: &str, route: usize, s: f64, v: f64, status: Status) -> Vehicle {
+        Vehicle {
+            id: VehicleId::new(id),
+            route,
+            state: VehicleState { s, v, a: 0.0 },
+            status,
+            cmd: None,
+            zones: Vec::new(),
+            done_sent: false,
+            arrival_s: 0.0,
+        }
+    }
+
+    #[test]
+    fn vehicles_queued_behind_a_lost_one_at_rest_are_behind_it_and_no_others() {
+        let mut vehicles = vec![
+            vehicle("lost", 0, 20.0, 0.0, Status::Lost),
+            vehicle("next", 0, 12.0, 0.0, Status::Active),
+            vehicle("third", 0, 5.0, 0.0, Status::Active),
+            vehicle("other-road", 1, 15.0, 0.0, Status::Active),
+            vehicle("behind-other", 1, 8.0, 0.0, Status::Active),
+        ];
+        let ahead = [None, Some((2.0, 0)), Some((2.0, 1)), None, Some((2.0, 3))];
+        assert_eq!(
+            behind_lost(&vehicles, &ahead),
+            [false, true, true, false, false]
+        );
+        // a lost vehicle still driving (through its zone and off) blocks
+        // nobody
+        vehicles[0].state.v = 2.0;
+        assert_eq!(
+            behind_lost(&vehicles, &ahead),
+            [false, false, false, false, false]
+        );
     }
 }
