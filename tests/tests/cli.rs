@@ -11,24 +11,31 @@ use serde_json::Value;
 
 use support::{etiquette, leftovers, repo, scratch, summary, RUN_DEADLINE};
 
+/// Runs `etiquette args` within the deadline and checks that it exits
+/// `code`; its stdout.
+fn run_exits(args: &[&str], code: i32) -> String {
+    let out = etiquette(args, RUN_DEADLINE);
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert_eq!(
+        out.status.code(),
+        Some(code),
+        "{args:?}\nstdout: {stdout}\nstderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    stdout
+}
+
 #[test]
 fn smoke_run_is_safe_agreed_and_complete() {
     let dir = scratch("smoke");
-    let out = etiquette(
+    let stdout = run_exits(
         &[
             "run",
             "scenarios/cross-smoke.toml",
             "--out",
             dir.to_str().unwrap(),
         ],
-        RUN_DEADLINE,
-    );
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(
-        out.status.code(),
-        Some(0),
-        "stdout: {stdout}\nstderr: {}",
-        String::from_utf8_lossy(&out.stderr)
+        0,
     );
     assert!(stdout.contains("SAFE and AGREED"), "{stdout}");
     assert!(
@@ -172,7 +179,8 @@ fn lockstep_runs_are_reproducible() {
 #[test]
 fn killed_agent_is_noticed_through_liveliness() {
     let dir = scratch("crash");
-    let out = etiquette(
+    // lost: exit 5, in its own words
+    let stdout = run_exits(
         &[
             "run",
             "scenarios/cross-smoke.toml",
@@ -181,16 +189,9 @@ fn killed_agent_is_noticed_through_liveliness() {
             "--out",
             dir.to_str().unwrap(),
         ],
-        RUN_DEADLINE,
+        5,
     );
-    // lost: exit 5, in its own words
-    assert_eq!(
-        out.status.code(),
-        Some(5),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(String::from_utf8_lossy(&out.stdout).starts_with("LOST"));
+    assert!(stdout.starts_with("LOST"), "{stdout}");
     let s = summary(&dir);
     assert_eq!(s["outcome"], "lost");
     assert_eq!(s["lost"], serde_json::json!(["v0003"]));
@@ -353,21 +354,14 @@ fn a_drain_too_short_for_the_traffic_is_saturated_and_exits_4() {
     let dir = scratch("saturated");
     let scenario = smoke_with_drain(&dir, 3.0);
     let run_dir = dir.join("run");
-    let out = etiquette(
+    let stdout = run_exits(
         &[
             "run",
             scenario.to_str().unwrap(),
             "--out",
             run_dir.to_str().unwrap(),
         ],
-        RUN_DEADLINE,
-    );
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(
-        out.status.code(),
-        Some(4),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
+        4,
     );
     assert!(stdout.starts_with("SATURATED"), "{stdout}");
     assert!(!stdout.contains("SAFE and AGREED"), "{stdout}");
@@ -390,7 +384,7 @@ fn a_vehicle_that_hears_nobody_leaves_traffic_stuck_and_exits_3() {
     // it and the vehicles behind it stand before the zone for good; no
     // agent was lost, so this is stuck, never "SAFE and AGREED"
     let dir = scratch("stuck");
-    let out = etiquette(
+    let stdout = run_exits(
         &[
             "run",
             "scenarios/cross-smoke.toml",
@@ -399,14 +393,7 @@ fn a_vehicle_that_hears_nobody_leaves_traffic_stuck_and_exits_3() {
             "--out",
             dir.to_str().unwrap(),
         ],
-        RUN_DEADLINE,
-    );
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(
-        out.status.code(),
-        Some(3),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
+        3,
     );
     assert!(stdout.starts_with("STUCK"), "{stdout}");
     let s = summary(&dir);
