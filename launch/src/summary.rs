@@ -92,7 +92,7 @@ pub struct Summary {
     /// Vehicles still in the network (driven or lost) when the run ended.
     pub in_network_at_end: usize,
     /// Why each lost vehicle was lost (set by the launcher, which saw its
-    /// agent end): `injected crash at 20 s`, `exited with signal: 9
+    /// agent end): `injected crash (SIGKILL) at 20.0 s`, `exited with signal: 9
     /// (SIGKILL)`, ...
     pub lost_causes: BTreeMap<String, String>,
     /// Anything else the launcher measured.
