@@ -316,10 +316,8 @@ fn write(path: &Path, text: &str) -> Result<(), String> {
     std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))
 }
 
-/// The CSV header; the row writer below follows it. `order_agreement` is
-/// `commit_agreement` under its old name, kept while `sweep.html`
-/// ([`crate::report`]) reads it by that name.
-pub const CSV_HEADER: &str = "drop,delay,seed,outcome,vehicles,completed,queued_outside_at_end,in_network_at_end,lost,blocked,violations,pairwise_agreement,pair_ticks,group_agreement,disagreement_episodes,commit_agreement,order_agreement,decisions,deadlocks,longest_standstill_s,longest_no_progress_s,throughput_veh_h,mean_delay_s,p95_delay_s,min_separation_m,mean_batch_length,faults_injected,shield_ticks,jitter,reorder,duplicate,wall_s,error,run_dir";
+/// The CSV header; the row writer below follows it.
+pub const CSV_HEADER: &str = "drop,delay,seed,outcome,vehicles,completed,queued_outside_at_end,in_network_at_end,lost,blocked,violations,pairwise_agreement,pair_ticks,group_agreement,disagreement_episodes,commit_agreement,decisions,deadlocks,longest_standstill_s,longest_no_progress_s,throughput_veh_h,mean_delay_s,p95_delay_s,min_separation_m,mean_batch_length,faults_injected,shield_ticks,jitter,reorder,duplicate,wall_s,error,run_dir";
 
 /// A CSV field that may hold commas or quotes: quoted, `"` doubled.
 fn quoted(text: &str) -> String {
@@ -350,7 +348,6 @@ fn to_csv(opts: &SweepOptions, cells: &[Cell]) -> String {
                     s.pair_ticks.to_string(),
                     opt(s.group_agreement),
                     s.disagreement_episodes.len().to_string(),
-                    opt(s.commit_agreement),
                     opt(s.commit_agreement),
                     s.decisions.to_string(),
                     s.deadlocks.to_string(),

@@ -20,7 +20,7 @@ mkdir -p "$out"
 num() { jq -r "($2) as \$x | if \$x == null then \"-\" else (\$x * pow(10; $3) | round / pow(10; $3)) end" "$1"; }
 both() { echo "$(num "$1" "$3" "$4") / $(num "$2" "$3" "$4")"; }
 
-echo "| scenario | vehicles | throughput (veh/h) | mean delay (s) | mean batch | completed | violations | order agreement | deadlocks |"
+echo "| scenario | vehicles | throughput (veh/h) | mean delay (s) | mean batch | completed | violations | pairwise agreement | deadlocks |"
 echo "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
 for f in scenarios/b3d/*.toml; do
   n=$(basename "$f" .toml)
@@ -30,7 +30,7 @@ for f in scenarios/b3d/*.toml; do
   la="$out/$n/summary.json"
   fc="$out/$n-fcfs/summary.json"
   if [[ -f $la && -f $fc ]]; then
-    echo "| \`$n\` | $(jq .vehicles "$la") | $(both "$la" "$fc" .throughput_veh_h 0) | $(both "$la" "$fc" .mean_delay_s 1) | $(both "$la" "$fc" .mean_batch_length 2) | $(both "$la" "$fc" .completed 0) | $(both "$la" "$fc" .violations 0) | $(both "$la" "$fc" .order_agreement 3) | $(both "$la" "$fc" .deadlocks 0) |"
+    echo "| \`$n\` | $(jq .vehicles "$la") | $(both "$la" "$fc" .throughput_veh_h 0) | $(both "$la" "$fc" .mean_delay_s 1) | $(both "$la" "$fc" .mean_batch_length 2) | $(both "$la" "$fc" .completed 0) | $(both "$la" "$fc" .violations 0) | $(both "$la" "$fc" .pairwise_agreement 3) | $(both "$la" "$fc" .deadlocks 0) |"
   else
     echo "| \`$n\` | failed | | | | | | | |"
   fi

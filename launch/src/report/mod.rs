@@ -190,6 +190,14 @@ pub(crate) fn commit_agreement(summary: &serde_json::Map<String, Value>) -> Opti
 /// Agreement is the per-tick pairwise figure where the record has it (the
 /// commit figure in records older than it).
 fn verdict(summary: &serde_json::Map<String, Value>) -> (&'static str, bool) {
+    // the run's own outcome, as the launcher judged it
+    if let Some(o) = summary
+        .get("outcome")
+        .and_then(|o| serde_json::from_value::<crate::outcome::Outcome>(o.clone()).ok())
+    {
+        return (o.headline(), o == crate::outcome::Outcome::Ok);
+    }
+    // a record from before outcomes: safety and agreement only
     let violations = summary
         .get("violations")
         .and_then(Value::as_u64)
