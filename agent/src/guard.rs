@@ -46,9 +46,9 @@ pub struct Shielded {
     pub u: f64,
     /// Where it held the vehicle back, first zone first.
     pub holds: Vec<Hold>,
-    /// Whether some vehicle of another class at a zone ahead was stoppable
-    /// at its stamp but is unproven only for the age of that beacon: the
-    /// sign of a standoff that staleness, not a crossing, makes.
+    /// Whether some vehicle of another class at a zone ahead is unproven
+    /// though at rest, or only for the age of its beacon: the sign of a
+    /// standoff that staleness, not a crossing, makes.
     pub stale: bool,
 }
 
@@ -110,14 +110,21 @@ impl Shield<'_> {
                 .filter_map(|kn| Some((&kn.beacon.id, self.seen(z.zone, z.member.class, kn, k)?)))
                 .collect();
             let seen: Vec<Seen> = others.iter().map(|(_, s)| *s).collect();
-            stale |= seen.iter().any(|o| {
-                !o.proven(self.turns, p)
-                    && Seen {
-                        ticks: self.lag + 1,
-                        ..*o
-                    }
-                    .proven_stoppable(p)
-            });
+            // a standoff: someone unproven who is at rest (waiting for
+            // this vehicle to become provable) or would be proven from a
+            // fresh beacon — staleness, not a crossing
+            stale |= seen
+                .iter()
+                .zip(shield::proofs(&seen, self.turns, p))
+                .any(|(o, proven)| {
+                    !proven
+                        && (o.v <= 0.0
+                            || Seen {
+                                ticks: self.lag + 1,
+                                ..*o
+                            }
+                            .proven_stoppable(p))
+                });
             let colour = self.turns.colour(z.zone, z.member.class);
             let out_of_turn = binding.bound_at(z.member.line) && !self.turns.in_turn(k, colour);
             if !out_of_turn && shield::may_commit(&seen, blind, self.turns, p) {

@@ -558,7 +558,7 @@ mod tests {
         let csv = to_csv(&opts(), &[failed_cell("world exited, \"badly\", twice")]);
         let rows = crate::report::sweep::parse_sweep(&csv, Path::new("sweep.csv"));
         let rows = match rows {
-            Ok(r) => r,
+            Ok(r) => r.rows,
             Err(e) => panic!("{e}\n{csv}"),
         };
         assert_eq!(rows.len(), 1);
