@@ -18,9 +18,9 @@
 //! [`BIND_BAND_M`] before that line. No vehicle stops there but by choice:
 //! order-parked vehicles rest 0.5 m back, held ones 2 m back. A vehicle
 //! chooses to when it has found, for a while, a vehicle of another class
-//! there that it could prove stoppable from a fresh beacon but not from
-//! the one it has — staleness, not a crossing — and then creeps up to
-//! [`BIND_MARK_M`].
+//! there that it cannot prove and that is at rest, or that it could prove
+//! from a fresh beacon but not from the one it has — a standoff, not a
+//! crossing — and then creeps up to [`BIND_MARK_M`].
 //! From then until it passes the line, it may give up stoppability at the
 //! zones of that line only at ticks of its *turn*. Turns come from the
 //! world's clock, the one thing every process knows alike (ticks are never
@@ -58,8 +58,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use crate::run::{RouteZone, RunRoad};
 
 /// Ticks a vehicle must have stood still before its next stop line to be
-/// bound by its turn there: 2 s at 0.1 s a tick, longer than a vehicle at
-/// a line ordinarily pauses before pulling away.
+/// bound by its turn there: 1 s at 0.1 s a tick. Only a vehicle that chose
+/// to wait in the band ([`BIND_BAND_M`]) stands there that long.
 pub const BIND_TICKS: u64 = 10;
 
 /// How far (m) a vehicle may creep over [`BIND_TICKS`] and still count as
@@ -80,7 +80,7 @@ pub const BIND_BAND_M: f64 = 0.45;
 /// rest: inside [`BIND_BAND_M`], and still stoppable.
 pub const BIND_MARK_M: f64 = 0.3;
 
-/// Ticks of one block of the turn cycle: 5 s. A bound vehicle can be proven
+/// Ticks of one block of the turn cycle: 4 s. A bound vehicle can be proven
 /// by a beacon stamped in its own block's gap only if that beacon reaches
 /// the other within the other's block, so this bounds the staleness the
 /// rule resolves (the goal is 20 ticks of delay plus 10 of jitter).
@@ -233,8 +233,7 @@ pub struct Binding {
 
 impl Binding {
     /// Records the beacon it publishes at tick `k` from `s` on a route with
-    /// `zones`; returns whether it is now bound at the line of zone `line`.
-    /// A vehicle is bound at its next line from the first tick at which it
+    /// `zones`. A vehicle is bound at its next line from the first tick at which it
     /// has stood still there for [`BIND_TICKS`], until it passes that line.
     pub fn publish(&mut self, k: u64, s: f64, zones: &[RouteZone]) {
         self.still.push_back((k, s));
