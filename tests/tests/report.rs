@@ -259,6 +259,8 @@ fn disagreement_episodes_are_marks_on_the_timeline_with_both_beliefs() {
     let (a, b) = (ids[0].as_str(), ids[1].as_str());
     edit_summary(dir, |s| {
         s.insert("pairwise_agreement".into(), 0.99.into());
+        // the launcher judges such a run disagreed; the report shows it
+        s.insert("outcome".into(), "disagreed".into());
         s.insert(
             "disagreement_episodes".into(),
             serde_json::json!([
