@@ -113,21 +113,20 @@ impl Shield<'_> {
             // a standoff: someone unproven who is at rest (waiting for
             // this vehicle to become provable) or would be proven from a
             // fresh beacon — staleness, not a crossing
-            stale |= seen
-                .iter()
-                .zip(shield::proofs(&seen, self.turns, p))
-                .any(|(o, proven)| {
-                    !proven
-                        && (o.v <= 0.0
-                            || Seen {
-                                ticks: self.lag + 1,
-                                ..*o
-                            }
-                            .proven_stoppable(p))
-                });
+            let proven = shield::proofs(&seen, self.turns, p);
+            stale |= seen.iter().zip(&proven).any(|(o, &proven)| {
+                !proven
+                    && (o.v <= 0.0
+                        || Seen {
+                            ticks: self.lag + 1,
+                            ..*o
+                        }
+                        .proven_stoppable(p))
+            });
             let colour = self.turns.colour(z.zone, z.member.class);
             let out_of_turn = binding.bound_at(z.member.line) && !self.turns.in_turn(k, colour);
-            if !out_of_turn && shield::may_commit(&seen, blind, self.turns, p) {
+            // the shield's rule (`shield::may_commit`), from the proofs above
+            if !out_of_turn && !blind && proven.iter().all(|&x| x) {
                 continue;
             }
             let x = z.member.line - odom.s;
@@ -143,8 +142,8 @@ impl Shield<'_> {
                         zone: z.zone,
                         unproven: others
                             .iter()
-                            .zip(shield::proofs(&seen, self.turns, p))
-                            .filter(|(_, proven)| !proven)
+                            .zip(&proven)
+                            .filter(|(_, &proven)| !proven)
                             .map(|((id, _), _)| (*id).clone())
                             .collect(),
                         out_of_turn,

@@ -349,6 +349,8 @@ pub async fn run(
             }))
             .collect();
         let have_self = own_last.as_ref().is_some_and(|b| b.k + 1 == k);
+        // a standoff of staleness has lasted: creep up to be bound
+        let to_bind = stale_for >= STALE_TICKS;
         // 2. decide at the next zone not yet left, and at every zone
         // chained to it (zones it cannot wait between): its plan must
         // satisfy each one's order
@@ -574,12 +576,12 @@ pub async fn run(
             // A standoff of staleness: creep up to the binding mark, to be
             // bound by its turn there (the parking hold below stops it
             // at the mark, the shield after it at every line).
-            if stale_for >= STALE_TICKS && !going && x > BIND_MARK_M + 0.05 {
+            if to_bind && !going && x > BIND_MARK_M + 0.05 {
                 u = u.max(CREEP_ACCEL);
             }
             if x > 0.0 && !going {
                 // (one that chose to be bound parks at its mark instead)
-                let rest = if stale_for >= STALE_TICKS {
+                let rest = if to_bind {
                     BIND_MARK_M
                 } else {
                     shield::PROVABLE_REST_M
@@ -596,7 +598,7 @@ pub async fn run(
         // waited at that line, only in its turn
         binding.publish(k, odom.s, &my_zones);
         let ahead = next.map_or(&[][..], |i| &my_zones[i..]);
-        let to_mark = stale_for >= STALE_TICKS && odom.v < CRAWL_MPS;
+        let to_mark = to_bind && odom.v < CRAWL_MPS;
         let shielded = guard.apply(k, &odom, u, ahead, &known, blind, &binding, to_mark);
         stale_for = if shielded.stale { stale_for + 1 } else { 0 };
         u = shielded.u;
