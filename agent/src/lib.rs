@@ -282,6 +282,9 @@ pub async fn run(
     )?);
     let mut shield_ticks: u64 = 0;
     let mut ticks: u64 = 0;
+    // each tick's decision time (µs), and the slowest one's tick
+    let mut decision_us: Vec<u32> = Vec::new();
+    let mut slowest: Option<(u64, u32)> = None;
     // whether the shield held the vehicle back on the last tick
     let mut held_back = false;
     let mut own_last: Option<Beacon> = None;
@@ -310,6 +313,8 @@ pub async fn run(
         if odom.done {
             break;
         }
+        // a decision's time: from its odometry to its command
+        let began = Instant::now();
         let k = odom.k;
         let t = k as f64 * dt;
         ticks += 1;
@@ -656,6 +661,11 @@ pub async fn run(
             &Message::Command(Command { k, accel: u }),
         )
         .await?;
+        let took = u32::try_from(began.elapsed().as_micros()).unwrap_or(u32::MAX);
+        if slowest.is_none_or(|(_, us)| took > us) {
+            slowest = Some((k, took));
+        }
+        decision_us.push(took);
         own_last = Some(beacon);
         // keep the disc around the vehicle subscribed as it moves
         let mut wanted = fixed_cells.clone();
@@ -680,6 +690,8 @@ pub async fn run(
         json!({
             "rejected": rejected, "shield_ticks": shield_ticks,
             "received": received, "ticks": ticks, "peak_rss_kb": peak_rss_kb(),
+            "decision_us": decision_us,
+            "slowest_decision": slowest.map(|(k, us)| json!({"k": k, "us": us})),
         })
         .to_string(),
     )?;

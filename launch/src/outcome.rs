@@ -220,7 +220,7 @@ fn reason(s: &Summary) -> String {
 /// the key figures.
 pub fn verdict(s: &Summary) -> String {
     format!(
-        "{}{}: {} vehicles, {} completed, {} violations, min separation {}, pairwise agreement {} ({} episodes), group {}, commit agreement {}, throughput {:.0} veh/h, mean delay {:.2} s, mean batch {:.2} (seed {}, {:.1} s wall for {:.1} s simulated)",
+        "{}{}: {} vehicles, {} completed, {} violations, min separation {}, pairwise agreement {} ({} episodes), group {}, commit agreement {}, throughput {:.0} veh/h, mean delay {:.2} s, mean batch {:.2} (seed {}, {:.1} s wall for {:.1} s simulated{})",
         s.outcome.headline(),
         reason(s),
         s.vehicles,
@@ -236,8 +236,18 @@ pub fn verdict(s: &Summary) -> String {
         s.mean_batch_length,
         s.seed,
         s.wall_s,
-        s.sim_s
+        s.sim_s,
+        decision_tail(s)
     )
+}
+
+/// `, decisions p99 … ms, max … ms` when the agents timed theirs.
+fn decision_tail(s: &Summary) -> String {
+    let ms = |k: &str| s.extra.get(k).and_then(serde_json::Value::as_f64);
+    match (ms("decision_ms_p99"), ms("decision_ms_max")) {
+        (Some(p99), Some(max)) => format!(", decisions p99 {p99:.2} ms, max {max:.2} ms"),
+        _ => String::new(),
+    }
 }
 
 #[cfg(test)]

@@ -8,7 +8,7 @@ use etiquette_common::run::{Manifest, RunRoad};
 use etiquette_common::scenario::Arrival;
 use etiquette_common::Params;
 use serde::Serialize;
-use serde_json::Value;
+use serde_json::{json, Value};
 
 /// The run's summary. Field names are part of the interface.
 #[derive(Debug, Clone, Serialize)]
@@ -254,6 +254,11 @@ pub struct AgentCounts {
     pub agent_ticks: u64,
     /// Each agent's peak resident memory (kB).
     pub peak_rss_kb: Vec<u64>,
+    /// Every tick's decision time (µs, from odometry to command), over all
+    /// agents.
+    pub decision_us: Vec<u32>,
+    /// The slowest decision: its time (µs), vehicle and tick.
+    pub slowest_decision: Option<(u32, String, u64)>,
 }
 
 /// Merges the agents' fault records into `events.jsonl` (once: the merged
@@ -286,6 +291,20 @@ pub fn merge_agent_records(run_dir: &Path) -> Result<AgentCounts, String> {
             out.received += n("received").unwrap_or(0);
             out.agent_ticks += n("ticks").unwrap_or(0);
             out.peak_rss_kb.extend(n("peak_rss_kb"));
+            if let Some(a) = v.get("decision_us").and_then(Value::as_array) {
+                out.decision_us
+                    .extend(a.iter().filter_map(Value::as_u64).map(|us| us.min(u32::MAX as u64) as u32));
+            }
+            let slow = v.get("slowest_decision");
+            let us = slow.and_then(|s| s.get("us")).and_then(Value::as_u64);
+            let k = slow.and_then(|s| s.get("k")).and_then(Value::as_u64);
+            if let (Some(us), Some(k)) = (us, k) {
+                let us = us.min(u32::MAX as u64) as u32;
+                if out.slowest_decision.as_ref().is_none_or(|(m, _, _)| us > *m) {
+                    let id = name.trim_end_matches(".counts.json").to_string();
+                    out.slowest_decision = Some((us, id, k));
+                }
+            }
         }
     }
     out.faults = faults
@@ -311,6 +330,28 @@ pub fn merge_agent_records(run_dir: &Path) -> Result<AgentCounts, String> {
         std::fs::remove_file(f).map_err(|e| format!("{}: {e}", f.display()))?;
     }
     Ok(out)
+}
+
+/// The tail of the agents' decision times: `decision_ms_p50`, `_p99` and
+/// `_max` over every tick of every agent, and the slowest decision's
+/// vehicle and tick (nothing when no agent decided).
+fn decision_times(counts: &AgentCounts) -> Vec<(String, Value)> {
+    if counts.decision_us.is_empty() {
+        return Vec::new();
+    }
+    let mut us = counts.decision_us.clone();
+    us.sort_unstable();
+    // nearest rank, in ms to the µs
+    let ms = |q: f64| us[((us.len() - 1) as f64 * q).round() as usize] as f64 / 1000.0;
+    let mut out = vec![
+        ("decision_ms_p50".to_string(), ms(0.5).into()),
+        ("decision_ms_p99".to_string(), ms(0.99).into()),
+        ("decision_ms_max".to_string(), ms(1.0).into()),
+    ];
+    if let Some((_, id, k)) = &counts.slowest_decision {
+        out.push(("slowest_decision".to_string(), json!({"vehicle": id, "k": k})));
+    }
+    out
 }
 
 /// Merges the world's report, its events and the agents' audits.
@@ -492,6 +533,7 @@ pub fn summarize(
             ((per_tick * 100.0).round() / 100.0).into(),
         );
     }
+    extra.extend(decision_times(&counts));
     let mut rss = counts.peak_rss_kb.clone();
     rss.sort_unstable();
     if let (Some(&max), Some(&median)) = (rss.last(), rss.get(rss.len() / 2)) {
