@@ -152,7 +152,13 @@ async fn publish(session: &Session, key: String, msg: &Message) -> Result<(), Ag
 const BLIND_TICKS: u64 = 10;
 
 /// Oldest beacon (ticks) the consensus still uses, carried forward at its
-/// speed; older ones count only for the shield.
+/// speed; older ones count only for the shield. So with every beacon more
+/// than 10 ticks late nobody couples, and the run's agreement is not
+/// measured (the verdict says so). Measured at 30 (cross-paper seed 1,
+/// `--delay 12`): the agents do couple, on snapshots of different ages
+/// (their own fresh, the others' 12 ticks old), and disagree — pairwise
+/// 0.964 with 122 episodes, commit agreement 0.54 — and throughput fell
+/// from 763 to 309 veh/h (36 of 77 left), decisions p99 4.99 → 107 ms.
 const CONSENSUS_MAX_AGE: u64 = 10;
 
 /// Most zones of one chain an agent decides at each tick (each is one

@@ -216,12 +216,26 @@ fn reason(s: &Summary) -> String {
     }
 }
 
+/// The verdict's first words: the outcome's, except that a safe and live
+/// run of several vehicles in which no two agents ever held orders naming
+/// each other (every beacon too late for the consensus, say) agreed on
+/// nothing, so it does not read as agreed.
+fn headline(outcome: Outcome, pairwise: Option<f64>, vehicles: usize) -> &'static str {
+    match outcome {
+        Outcome::Ok if pairwise.is_none() && vehicles > 1 => {
+            "SAFE, agreement NOT MEASURED (no two agents' orders named each other)"
+        }
+        o => o.headline(),
+    }
+}
+
 /// The verdict line `etiquette run` prints: the outcome's words, why, and
 /// the key figures.
 pub fn verdict(s: &Summary) -> String {
+    let headline = headline(s.outcome, s.pairwise_agreement, s.vehicles);
     format!(
         "{}{}: {} vehicles, {} completed, {} violations, min separation {}, pairwise agreement {} ({} episodes), group {}, commit agreement {}, throughput {:.0} veh/h, mean delay {:.2} s, mean batch {:.2} (seed {}, {:.1} s wall for {:.1} s simulated{})",
-        s.outcome.headline(),
+        headline,
         reason(s),
         s.vehicles,
         s.completed,
@@ -260,6 +274,16 @@ mod tests {
             pairwise_agreement: Some(1.0),
             ..Evidence::default()
         }
+    }
+
+    #[test]
+    fn a_run_without_pair_ticks_does_not_read_as_agreed() {
+        assert_eq!(headline(Outcome::Ok, Some(1.0), 77), "SAFE and AGREED");
+        let unmeasured = headline(Outcome::Ok, None, 77);
+        assert!(!unmeasured.contains("AGREED") && unmeasured.contains("NOT MEASURED"));
+        // one vehicle alone has nobody to agree with
+        assert_eq!(headline(Outcome::Ok, None, 1), "SAFE and AGREED");
+        assert_eq!(headline(Outcome::Stuck, None, 77), Outcome::Stuck.headline());
     }
 
     #[test]

@@ -432,7 +432,7 @@ fn chromium() -> PathBuf {
     }
     panic!(
         "chromium is not installed: this test renders the report in headless Chromium \
-         (`apt-get install -y --no-install-recommends chromium`, as .ci/run does)"
+         (`tests/run`, the README's test command, installs it first)"
     );
 }
 
