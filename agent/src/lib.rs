@@ -399,8 +399,7 @@ pub async fn run(
         let decisions: Vec<(RouteZone, Decision)> = if have_self {
             chain
                 .iter()
-                .enumerate()
-                .filter_map(|(i, z)| {
+                .filter_map(|z| {
                     decide_at(
                         &me,
                         t0,
@@ -409,7 +408,9 @@ pub async fn run(
                         sensing.horizon_m,
                         &p,
                         m.policy,
-                        i == 0,
+                        // the runner-up is for the audit alone: computed
+                        // below, only for the lines written
+                        false,
                         Method::Dp,
                     )
                     .map(|d| (*z, d))
@@ -491,13 +492,27 @@ pub async fn run(
             let held = head.as_ref().is_none_or(|h| h.3);
             let first_commit = d.me_committed && !held && !committed_logged.contains(&z.zone);
             if last_logged.get(&z.zone) != Some(&key) || first_commit {
+                // the margin of this decision: the runner-up's cost, from
+                // the same snapshot (one solve more, on a logged line only)
+                let runner_up_cost = decide_at(
+                    &me,
+                    t0,
+                    &snapshot,
+                    &road.points[z.zone],
+                    sensing.horizon_m,
+                    &p,
+                    m.policy,
+                    true,
+                    Method::Dp,
+                )
+                .and_then(|r| r.runner_up_cost);
                 writeln!(
                     audit,
                     "{}",
                     json!({
                         "k": k, "t": t, "snapshot_k": k - 1, "point": z.zone,
                         "coupled": d.coupled, "order": d.order, "committed_prefix": d.committed,
-                        "cost": d.cost, "runner_up_cost": d.runner_up_cost,
+                        "cost": d.cost, "runner_up_cost": runner_up_cost,
                         "me_committed": d.me_committed, "overdue": d.overdue, "commit": first_commit,
                         "t_in": d.plan.t_in + t0, "t_out": d.plan.t_out + t0,
                     })

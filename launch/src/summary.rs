@@ -534,6 +534,10 @@ pub fn summarize(
         );
     }
     extra.extend(decision_times(&counts));
+    // the world's tick, phase by phase (ms per tick)
+    if let Some(phases) = world.get("tick_ms").filter(|v| v.as_object().is_some_and(|o| !o.is_empty())) {
+        extra.insert("world_tick_ms".into(), phases.clone());
+    }
     let mut rss = counts.peak_rss_kb.clone();
     rss.sort_unstable();
     if let (Some(&max), Some(&median)) = (rss.last(), rss.get(rss.len() / 2)) {

@@ -111,6 +111,48 @@ pub struct WorldReport {
     pub peak_queued_outside: usize,
     /// Vehicles still in the network when the run ended (driven or lost).
     pub in_network_at_end: usize,
+    /// Where the world's wall time per tick went (ms per tick, the mean
+    /// over the run), phase by phase: `ready` (waiting for agents due soon
+    /// to come up), `prepare` (inbound messages, insertions, range
+    /// sensors), `publish` (odometry, lost vehicles' beacons, the clock),
+    /// `commands` (waiting for every command: the agents' decisions and
+    /// the hops there and back; in realtime, the wait for the wall-clock
+    /// tick), `integrate`, `check` (standstill, zone events, completions,
+    /// separation) and `record` (trajectory rows); `total` is their sum.
+    pub tick_ms: BTreeMap<String, f64>,
+}
+
+/// Wall time spent per phase of the world's tick (see
+/// [`WorldReport::tick_ms`]), summed over the run.
+#[derive(Debug, Default)]
+struct PhaseClock {
+    /// Per phase, its name and total time.
+    totals: Vec<(&'static str, Duration)>,
+    /// When the phase now running began.
+    since: Option<std::time::Instant>,
+}
+
+impl PhaseClock {
+    /// Ends the phase now running, charging it to `phase`, and starts the
+    /// next.
+    fn lap(&mut self, phase: &'static str) {
+        let now = std::time::Instant::now();
+        let took = self.since.map_or(Duration::ZERO, |s| now - s);
+        self.since = Some(now);
+        match self.totals.iter_mut().find(|(p, _)| *p == phase) {
+            Some((_, d)) => *d += took,
+            None => self.totals.push((phase, took)),
+        }
+    }
+
+    /// Milliseconds per tick, per phase and in total, over `ticks` ticks.
+    fn per_tick_ms(&self, ticks: u64) -> BTreeMap<String, f64> {
+        let per = |d: Duration| round6(d.as_secs_f64() * 1e3 / ticks.max(1) as f64);
+        let mut out: BTreeMap<String, f64> =
+            self.totals.iter().map(|(p, d)| (p.to_string(), per(*d))).collect();
+        out.insert("total".into(), per(self.totals.iter().map(|(_, d)| *d).sum()));
+        out
+    }
 }
 
 /// How long (s of simulated time) vehicles must all stand still, with at
@@ -322,8 +364,10 @@ pub async fn run(
     ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
 
     let mut k: u64 = 0;
+    let mut clock = PhaseClock::default();
     loop {
         let t = k as f64 * dt;
+        clock.lap("record");
         drain(
             &mut rx,
             &mut tokens,
@@ -352,6 +396,7 @@ pub async fn run(
                 }
             }
         }
+        clock.lap("ready");
         // 1. insertions
         for (lane, q) in queues.iter_mut().enumerate() {
             while let Some(a) = q.front() {
@@ -423,6 +468,7 @@ pub async fn run(
                 })
             })
             .collect();
+        clock.lap("prepare");
         for (v, lead) in vehicles.iter_mut().zip(leads) {
             if v.status == Status::Done && v.done_sent {
                 continue;
@@ -495,8 +541,11 @@ pub async fn run(
             report.sim_s = round6(t);
             report.queued_outside_at_end = queues.iter().map(VecDeque::len).sum();
             report.in_network_at_end = vehicles.iter().filter(|v| v.status != Status::Done).count();
+            clock.lap("publish");
+            report.tick_ms = clock.per_tick_ms(k);
             break;
         }
+        clock.lap("publish");
         // 3. commands
         match m.mode {
             ClockMode::Lockstep => {
@@ -539,6 +588,7 @@ pub async fn run(
                 );
             }
         }
+        clock.lap("commands");
         // 4. integrate
         for v in vehicles.iter_mut() {
             if v.status == Status::Done {
@@ -552,6 +602,7 @@ pub async fn run(
             v.state = step(v.state, u, dt, &p);
         }
         let t1 = (k + 1) as f64 * dt;
+        clock.lap("integrate");
         // 5. standstill, zone events, completions, separation
         let driven = vehicles.iter().any(|v| v.status == Status::Active);
         let moving = vehicles
@@ -680,6 +731,7 @@ pub async fn run(
             // visible at once to whoever watches the run (the progress line)
             rec.events.flush()?;
         }
+        clock.lap("check");
         // 6. trajectories
         for v in vehicles.iter().filter(|v| v.status != Status::Done) {
             let pose = road.routes[v.route].path.pose_at(v.state.s);
