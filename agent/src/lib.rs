@@ -396,25 +396,26 @@ pub async fn run(
             None => &[],
         };
         let t0 = (k - 1) as f64 * dt;
+        // The decision at a zone, from this tick's snapshot; the runner-up
+        // is for the audit alone (it never decides), computed below only
+        // for the lines written.
+        let decide = |z: &RouteZone, runner_up: bool| {
+            decide_at(
+                &me,
+                t0,
+                &snapshot,
+                &road.points[z.zone],
+                sensing.horizon_m,
+                &p,
+                m.policy,
+                runner_up,
+                Method::Dp,
+            )
+        };
         let decisions: Vec<(RouteZone, Decision)> = if have_self {
             chain
                 .iter()
-                .filter_map(|z| {
-                    decide_at(
-                        &me,
-                        t0,
-                        &snapshot,
-                        &road.points[z.zone],
-                        sensing.horizon_m,
-                        &p,
-                        m.policy,
-                        // the runner-up is for the audit alone: computed
-                        // below, only for the lines written
-                        false,
-                        Method::Dp,
-                    )
-                    .map(|d| (*z, d))
-                })
+                .filter_map(|z| decide(z, false).map(|d| (*z, d)))
                 .collect()
         } else {
             Vec::new()
@@ -494,18 +495,7 @@ pub async fn run(
             if last_logged.get(&z.zone) != Some(&key) || first_commit {
                 // the margin of this decision: the runner-up's cost, from
                 // the same snapshot (one solve more, on a logged line only)
-                let runner_up_cost = decide_at(
-                    &me,
-                    t0,
-                    &snapshot,
-                    &road.points[z.zone],
-                    sensing.horizon_m,
-                    &p,
-                    m.policy,
-                    true,
-                    Method::Dp,
-                )
-                .and_then(|r| r.runner_up_cost);
+                let runner_up_cost = decide(z, true).and_then(|r| r.runner_up_cost);
                 writeln!(
                     audit,
                     "{}",
