@@ -419,15 +419,23 @@ pub fn decide_at(
     prefix.extend(late);
     let (best, second) = match policy {
         Policy::LeastAction => {
-            let best = pb
-                .solve_constrained(method, &prefix, None)
-                .or_else(|| pb.solve(method))?;
-            let second = if runner_up_wanted {
-                runner_up(&pb, &best, prefix.len(), method)
+            let (best, second) = if runner_up_wanted {
+                pb.solve_best_two(method, &prefix)
             } else {
-                None
+                (pb.solve_constrained(method, &prefix, None), None)
             };
-            (best, second)
+            match best {
+                Some(best) => (best, second),
+                // No order keeps the prefix: the best of all, and the
+                // runner-up among those that share its first vehicles.
+                None => {
+                    let best = pb.solve(method)?;
+                    let second = runner_up_wanted
+                        .then(|| runner_up(&pb, &best, prefix.len(), method))
+                        .flatten();
+                    (best, second)
+                }
+            }
         }
         Policy::Fcfs => {
             let all: Vec<usize> = (0..n).collect();
@@ -467,11 +475,11 @@ pub fn decide_at(
     })
 }
 
-/// The runner-up among orders that keep the committed prefix.
+/// The runner-up among orders that keep the best's first `fixed` vehicles
+/// (the committed prefix): the second of the two best orders with that
+/// prefix, which the DP finds in one run.
 fn runner_up(pb: &Problem, best: &Solution, fixed: usize, method: Method) -> Option<Solution> {
-    (fixed..best.order.len())
-        .filter_map(|k| pb.solve_constrained(method, &best.order[..k], Some(best.order[k])))
-        .min_by_key(|s| s.cost_q)
+    pb.solve_best_two(method, &best.order[..fixed]).1
 }
 
 /// `subset` ordered by `key` (then id), keeping every lane's queue order:

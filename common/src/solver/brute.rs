@@ -50,4 +50,30 @@ impl Problem {
         });
         all
     }
+
+    /// The `keep` best of the feasible orders that start with `prefix` and,
+    /// if `forbid` is given, do not place it right after; best first.
+    pub(super) fn brute_best(
+        &self,
+        prefix: &[usize],
+        forbid: Option<usize>,
+        keep: usize,
+    ) -> Vec<Solution> {
+        let mut best: Vec<Solution> = Vec::with_capacity(keep + 1);
+        for o in self.lane_consistent_orders() {
+            if !o.starts_with(prefix)
+                || (forbid.is_some() && o.get(prefix.len()).copied() == forbid)
+            {
+                continue;
+            }
+            if let Some(s) = self.evaluate(&o) {
+                let at = best.partition_point(|b| !self.better(&s, b));
+                if at < keep {
+                    best.insert(at, s);
+                    best.truncate(keep);
+                }
+            }
+        }
+        best
+    }
 }

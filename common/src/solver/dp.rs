@@ -6,7 +6,6 @@ use std::cmp::Ordering;
 use super::{Problem, Solution};
 use crate::planner::{plan, Leader, Plan};
 
-
 /// "No node" and "no label" in the DP's arenas.
 const NONE: u32 = u32::MAX;
 
@@ -51,6 +50,75 @@ struct Label {
     node: u32,
     /// The next label of the same state, [`NONE`] at the end of the list.
     next: u32,
+    /// What the other lanes' exits mean for the vehicles still to place.
+    exits: Exits,
+    /// Whether a kept label of the same state dominates this one (only
+    /// when the DP keeps two: a second one prunes it).
+    shadowed: bool,
+}
+
+/// The latest exit of a partial schedule and the latest on the other lanes:
+/// all that the required entries depend on.
+///
+/// A lane's next vehicle may enter once the last placed vehicle of every
+/// *other* lane has left, plus the headway: `max_{o ≠ l} exit_o + h`. That
+/// maximum is `first` on every lane but `first_lane`, and `second` on it.
+/// Lanes with nothing left to place matter only through these two, so two
+/// labels are compared on the required entries of the lanes still open,
+/// not on every lane's exit (which kept labels apart that have the same
+/// future, and made the label sets explode).
+#[derive(Clone, Copy, Debug)]
+struct Exits {
+    /// The latest exit (s) over all lanes, −∞ before any.
+    first: f64,
+    /// The lane of `first`, [`NONE`] before any.
+    first_lane: u32,
+    /// The latest exit (s) over the lanes other than `first_lane`.
+    second: f64,
+}
+
+impl Exits {
+    const NONE: Self = Self {
+        first: f64::NEG_INFINITY,
+        first_lane: NONE,
+        second: f64::NEG_INFINITY,
+    };
+
+    /// The two latest of per-lane exits.
+    fn of(exits: impl Iterator<Item = f64>) -> Self {
+        let mut e = Self::NONE;
+        for (o, t) in exits.enumerate() {
+            if e.first_lane == NONE || t > e.first {
+                e.second = e.first;
+                (e.first, e.first_lane) = (t, o as u32);
+            } else if t > e.second {
+                e.second = t;
+            }
+        }
+        e
+    }
+
+    /// The latest exit (s) on the lanes other than `l`.
+    fn others(&self, l: usize) -> f64 {
+        if self.first_lane as usize == l {
+            self.second
+        } else {
+            self.first
+        }
+    }
+}
+
+/// One vehicle placed after a label, before it becomes a label itself.
+#[derive(Clone, Copy, Debug)]
+struct Step {
+    parent: u32,
+    /// Its lane.
+    lane: usize,
+    vehicle: usize,
+    plan: Plan,
+    /// `J̃` with it, and the lower bound on every completion.
+    cost: i64,
+    bound: i64,
 }
 
 /// The dynamic program over per-lane prefix counts.
@@ -84,24 +152,36 @@ pub(super) struct Dp<'a> {
     /// vehicle of each queue lane, or [`NONE`].
     lane_last: Vec<u32>,
     /// Per label, one entry per lane: the exit time (s) of that lane's last
-    /// placed vehicle (−∞ before any), which sets the other lanes' next
-    /// required entry.
+    /// placed vehicle (−∞ before any), from which its [`Exits`] are found.
     lane_exit: Vec<f64>,
     /// Per candidate, the sum of `max(round(ξ), 0)` over it and the
     /// vehicles behind it on its lane: what their slack can take off, per
     /// vehicle they precede.
     slack_behind: Vec<i64>,
-    /// The cost of a feasible order that meets the constraints
-    /// (`i64::MAX` until one is known). A label whose bound exceeds it
-    /// cannot lead to the optimum, nor tie with it.
+    /// How many of the best orders are wanted: 1, or 2 for the runner-up.
+    /// A label is dropped only when `keep` distinct kept labels dominate it.
+    keep: usize,
+    /// The cost of the `keep`-th best of the distinct feasible orders that
+    /// meet the constraints and are known so far (`i64::MAX` until there
+    /// are `keep`). A label whose bound exceeds it cannot lead to one of the
+    /// `keep` best, nor tie with one.
     incumbent: i64,
+    /// The costs of the complete orders the DP has built (all distinct),
+    /// the lowest first, at most `keep`.
+    complete: Vec<i64>,
     /// Scratch for tie-break keys.
     key_a: Vec<u32>,
     key_b: Vec<u32>,
+    /// Scratch for [`Dp::insert`]: the lanes still open, the labels the
+    /// new one dominates.
+    open_scratch: Vec<usize>,
+    dominated_scratch: Vec<u32>,
 }
 
 impl<'a> Dp<'a> {
-    pub(super) fn new(pb: &'a Problem) -> Self {
+    /// A DP for the `keep` best orders (1 or 2).
+    pub(super) fn new(pb: &'a Problem, keep: usize) -> Self {
+        debug_assert!((1..=2).contains(&keep));
         let mut weights = Vec::with_capacity(pb.lanes.len());
         let mut w = 1usize;
         for lane in &pb.lanes {
@@ -138,9 +218,13 @@ impl<'a> Dp<'a> {
             lane_last: Vec::new(),
             lane_exit: Vec::new(),
             slack_behind,
+            keep,
             incumbent: i64::MAX,
+            complete: Vec::with_capacity(keep + 1),
             key_a: Vec::new(),
             key_b: Vec::new(),
+            open_scratch: Vec::new(),
+            dominated_scratch: Vec::new(),
         }
     }
 
@@ -157,15 +241,10 @@ impl<'a> Dp<'a> {
     }
 
     /// The entry time the next vehicle of lane `l` may not precede after
-    /// `label`: the last exit on every other lane plus the headway.
+    /// `label`: the last exit on every other lane plus the headway (the
+    /// bits of [`Problem::evaluate`]'s: adding `h` keeps the maximum).
     fn required_entry(&self, label: u32, l: usize) -> f64 {
-        let lanes = self.pb.lanes.len();
-        let row = &self.lane_exit[label as usize * lanes..(label as usize + 1) * lanes];
-        row.iter()
-            .enumerate()
-            .filter(|&(o, _)| o != l)
-            .map(|(_, &t)| t + self.pb.params.headway_s)
-            .fold(f64::NEG_INFINITY, f64::max)
+        self.labels[label as usize].exits.others(l) + self.pb.params.headway_s
     }
 
     /// The plan of vehicle `i`, the next on lane `l`, placed right after
@@ -244,62 +323,61 @@ impl<'a> Dp<'a> {
         c
     }
 
-    /// Appends a label (and its `lane_last` row, copied from `from`, with
-    /// lane `l`'s entry set to the label's node) and returns its index.
-    fn push_label(&mut self, label: Label, from: Option<u32>, l: usize) -> u32 {
+    /// Appends the empty label (nothing placed) and returns its index.
+    fn push_empty(&mut self) -> u32 {
         let idx = self.labels.len() as u32;
-        self.labels.push(label);
-        let lanes = self.pb.lanes.len();
-        match from {
-            Some(f) => {
-                let at = f as usize * lanes;
-                self.lane_exit.extend_from_within(at..at + lanes);
-            }
-            None => self
-                .lane_exit
-                .extend(std::iter::repeat_n(f64::NEG_INFINITY, lanes)),
-        }
-        let stride = self.stride();
-        match from {
-            Some(f) => {
-                let at = f as usize * stride;
-                self.lane_last.extend_from_within(at..at + stride);
-            }
-            None => self.lane_last.extend(std::iter::repeat_n(NONE, stride)),
-        }
-        if from.is_some() && self.slot[l] != NONE {
-            self.lane_last[idx as usize * stride + self.slot[l] as usize] = label.node;
-        }
+        self.labels.push(Label {
+            cost: 0,
+            bound: i64::MIN,
+            node: NONE,
+            next: NONE,
+            exits: Exits::NONE,
+            shadowed: false,
+        });
+        let (lanes, stride) = (self.pb.lanes.len(), self.stride());
+        self.lane_exit
+            .extend(std::iter::repeat_n(f64::NEG_INFINITY, lanes));
+        self.lane_last.extend(std::iter::repeat_n(NONE, stride));
         idx
     }
 
-    /// Places vehicle `i` (next on lane `l`, with plan `p`) after `parent`:
-    /// the new label's index.
-    fn push_child(
-        &mut self,
-        parent: u32,
-        l: usize,
-        i: usize,
-        p: Plan,
-        cost: i64,
-        bound: i64,
-    ) -> u32 {
+    /// The [`Exits`] of the label that `st` would make.
+    fn child_exits(&self, st: &Step) -> Exits {
+        let lanes = self.pb.lanes.len();
+        let row = &self.lane_exit[st.parent as usize * lanes..][..lanes];
+        // lanes are placed in order, so the new vehicle leaves its lane last
+        Exits::of((0..lanes).map(|o| if o == st.lane { st.plan.t_out } else { row[o] }))
+    }
+
+    /// Makes `st` a label (with `exits`, from [`Dp::child_exits`]): its
+    /// node in the prefix tree, and its per-lane rows copied from its
+    /// parent's with its own lane's entries set. Returns its index.
+    fn push_child(&mut self, st: &Step, exits: Exits, shadowed: bool) -> u32 {
         self.nodes.push(Node {
-            vehicle: i,
-            plan: p,
-            parent: self.labels[parent as usize].node,
+            vehicle: st.vehicle,
+            plan: st.plan,
+            parent: self.labels[st.parent as usize].node,
             class: NONE,
         });
         let node = (self.nodes.len() - 1) as u32;
-        let label = Label {
-            cost,
-            bound,
+        let idx = self.labels.len() as u32;
+        self.labels.push(Label {
+            cost: st.cost,
+            bound: st.bound,
             node,
             next: NONE,
-        };
-        let idx = self.push_label(label, Some(parent), l);
-        // lanes are placed in order, so the new vehicle leaves its lane last
-        self.lane_exit[idx as usize * self.pb.lanes.len() + l] = p.t_out;
+            exits,
+            shadowed,
+        });
+        let (lanes, stride) = (self.pb.lanes.len(), self.stride());
+        let at = st.parent as usize * lanes;
+        self.lane_exit.extend_from_within(at..at + lanes);
+        self.lane_exit[idx as usize * lanes + st.lane] = st.plan.t_out;
+        let at = st.parent as usize * stride;
+        self.lane_last.extend_from_within(at..at + stride);
+        if self.slot[st.lane] != NONE {
+            self.lane_last[idx as usize * stride + self.slot[st.lane] as usize] = node;
+        }
         idx
     }
 
@@ -332,46 +410,55 @@ impl<'a> Dp<'a> {
         ord
     }
 
-    /// Inserts the label that places vehicle `i` (next on lane `l`, plan
-    /// `p`, new cost and bound) after label `parent` into state `ns`,
-    /// unless a label there dominates it; removes the labels it dominates.
+    /// Inserts step `st` into state `ns` as a label, unless `keep` labels
+    /// there dominate it. Of the labels it dominates, it drops those that
+    /// another kept label dominates too, or all of them when `keep` is 1;
+    /// it marks the others shadowed.
     ///
     /// Dominance, in a state whose per-lane counts are `counts` (those of
-    /// the parent's state; lane `l` gains one): A dominates B when A's exit
-    /// is no later, A's last plan on every lane that still has a vehicle to
-    /// place behind a placed one is identical to B's, and A is no worse in
-    /// `(J, tie-break)`. While a same-lane pair remains unplaced
-    /// (`pair_ahead`), the leader's plan depends on the exit time and its
-    /// follower's cost need not be monotone in that plan (found by the
-    /// property test against brute force): there only bit-equal exit times
-    /// are comparable.
-    #[allow(clippy::too_many_arguments)]
-    fn insert(
-        &mut self,
-        ns: usize,
-        parent: u32,
-        l: usize,
-        i: usize,
-        p: Plan,
-        cost: i64,
-        bound: i64,
-        pair_ahead: bool,
-        counts: &[usize],
-    ) {
+    /// the parent's state; `st.lane` gains one): A dominates B when the
+    /// required entry of every lane still open (with a vehicle to place)
+    /// is no later after A than after B, A's last plan on every lane that
+    /// still has a vehicle to place behind a placed one is identical to
+    /// B's, and A is no worse in `(J, tie-break)`. A lane's exits only grow
+    /// (a follower leaves after its leader, any vehicle after its required
+    /// entry), so every later required entry is the maximum of one now and
+    /// the exits placed since: no later after A, by the planner's
+    /// monotonicity, step by step. While a same-lane pair remains unplaced
+    /// (`pair_ahead`), the leader's plan depends on its required entry and
+    /// its follower's cost need not be monotone in that plan (found by the
+    /// property test against brute force): there only bit-equal required
+    /// entries are comparable.
+    ///
+    /// Keeping two: dominance is transitive and `(J, tie-break)` a total
+    /// order on orders, so if two kept labels dominate a prefix of the
+    /// second-best order, completing them as it is completed gives two
+    /// distinct orders better than it, which cannot be. A label dropped
+    /// later is itself dominated by two kept ones, which dominate what it
+    /// dominated: so a shadowed label always has a kept dominator.
+    fn insert(&mut self, ns: usize, st: Step, pair_ahead: bool, counts: &[usize]) {
+        let pb = self.pb;
+        let mut open = std::mem::take(&mut self.open_scratch);
+        open.clear();
+        open.extend(
+            (0..pb.lanes.len())
+                .filter(|&o| counts[o] + usize::from(o == st.lane) < pb.lanes[o].len()),
+        );
+        let exits = self.child_exits(&st);
         let stride = self.stride();
-        let parent_row = parent as usize * stride;
+        let parent_row = st.parent as usize * stride;
         // Whether existing label `e` and the new one have identical plans on
         // every queue lane with a leader placed and a vehicle still to place.
         let same_leaders = |dp: &Self, e: u32| {
             let e_row = e as usize * stride;
             dp.queue_lanes.iter().enumerate().all(|(k, &lq)| {
-                let c = counts[lq] + usize::from(lq == l);
+                let c = counts[lq] + usize::from(lq == st.lane);
                 if c == 0 || c >= dp.pb.lanes[lq].len() {
                     return true;
                 }
                 let ne = dp.lane_last[e_row + k];
-                if lq == l {
-                    dp.nodes[ne as usize].plan == p
+                if lq == st.lane {
+                    dp.nodes[ne as usize].plan == st.plan
                 } else {
                     let nc = dp.lane_last[parent_row + k];
                     ne == nc || dp.nodes[ne as usize].plan == dp.nodes[nc as usize].plan
@@ -379,22 +466,11 @@ impl<'a> Dp<'a> {
             })
         };
         // (existing dominates new, new dominates existing)
-        let lanes = self.pb.lanes.len();
-        let parent_exits = parent as usize * lanes;
-        // The new label's exit on lane `o`.
-        let new_exit = |dp: &Self, o: usize| {
-            if o == l {
-                p.t_out
-            } else {
-                dp.lane_exit[parent_exits + o]
-            }
-        };
         let compare = |dp: &mut Self, e: u32| -> (bool, bool) {
             let el = dp.labels[e as usize];
-            let (mut e_dom, mut n_dom) = (el.cost <= cost, cost <= el.cost);
-            let e_exits = e as usize * lanes;
-            for o in 0..lanes {
-                let (te, tn) = (dp.lane_exit[e_exits + o], new_exit(dp, o));
+            let (mut e_dom, mut n_dom) = (el.cost <= st.cost, st.cost <= el.cost);
+            for &o in &open {
+                let (te, tn) = (el.exits.others(o), exits.others(o));
                 if pair_ahead {
                     if te.to_bits() != tn.to_bits() {
                         return (false, false);
@@ -407,49 +483,97 @@ impl<'a> Dp<'a> {
             if !(e_dom || n_dom) || !same_leaders(dp, e) {
                 return (false, false);
             }
-            if el.cost == cost {
-                let ord = dp.key_cmp(el.node, dp.labels[parent as usize].node, Some(i));
+            if el.cost == st.cost {
+                let ord = dp.key_cmp(el.node, dp.labels[st.parent as usize].node, Some(st.vehicle));
                 e_dom &= ord != Ordering::Greater;
                 n_dom &= ord != Ordering::Less;
             }
             (e_dom, n_dom)
         };
+        let mut dominated = std::mem::take(&mut self.dominated_scratch);
+        dominated.clear();
+        let mut dominators = 0;
         let mut e = self.head[ns];
         while e != NONE {
-            if compare(self, e).0 {
-                return;
+            match compare(self, e) {
+                (true, _) => dominators += 1,
+                (false, true) => dominated.push(e),
+                (false, false) => {}
+            }
+            if dominators >= self.keep {
+                break;
             }
             e = self.labels[e as usize].next;
         }
-        let (mut prev, mut e) = (NONE, self.head[ns]);
-        while e != NONE {
-            let next = self.labels[e as usize].next;
-            if compare(self, e).1 {
-                if prev == NONE {
-                    self.head[ns] = next;
-                } else {
-                    self.labels[prev as usize].next = next;
+        self.open_scratch = open;
+        if dominators < self.keep {
+            // `dominated` is in list order: unlink or shadow in one walk.
+            let (mut prev, mut e, mut k) = (NONE, self.head[ns], 0);
+            while e != NONE && k < dominated.len() {
+                let next = self.labels[e as usize].next;
+                if e == dominated[k] {
+                    k += 1;
+                    if self.keep == 1 || self.labels[e as usize].shadowed {
+                        match prev {
+                            NONE => self.head[ns] = next,
+                            _ => self.labels[prev as usize].next = next,
+                        }
+                        e = next;
+                        continue;
+                    }
+                    self.labels[e as usize].shadowed = true;
                 }
-            } else {
                 prev = e;
+                e = next;
             }
-            e = next;
+            let new = self.push_child(&st, exits, dominators > 0);
+            self.labels[new as usize].next = self.head[ns];
+            self.head[ns] = new;
         }
-        let new = self.push_child(parent, l, i, p, cost, bound);
-        self.labels[new as usize].next = self.head[ns];
-        self.head[ns] = new;
+        self.dominated_scratch = dominated;
+    }
+
+    /// Records the cost of a complete order the DP built (each one
+    /// distinct), and lowers the incumbent once `keep` are known.
+    fn record_complete(&mut self, cost: i64) {
+        let at = self.complete.partition_point(|&c| c <= cost);
+        if at < self.keep {
+            self.complete.insert(at, cost);
+            self.complete.truncate(self.keep);
+        }
+        if self.complete.len() == self.keep {
+            self.incumbent = self.incumbent.min(self.complete[self.keep - 1]);
+        }
+    }
+
+    /// Places vehicle `i` (next on lane `l`, plan `p`, `J̃` with it `cost`)
+    /// after `parent` as a label in no state's list: a forced prefix or a
+    /// greedy completion. No bound: with slack, later terms can be negative.
+    fn place(&mut self, parent: u32, l: usize, i: usize, p: Plan, cost: i64) -> u32 {
+        let st = Step {
+            parent,
+            lane: l,
+            vehicle: i,
+            plan: p,
+            cost,
+            bound: i64::MIN,
+        };
+        let exits = self.child_exits(&st);
+        self.push_child(&st, exits, false)
     }
 
     /// A quick feasible completion of `start` (in the state with `counts`),
     /// honouring `forbid` for the next place: at each step the next vehicle
     /// of some lane whose own term is cheapest, ties to the lower rank. Its
-    /// cost, or `i64::MAX` if it runs into an infeasible plan.
-    fn greedy(&mut self, start: u32, counts: &[usize], forbid: Option<usize>) -> i64 {
+    /// cost, or `i64::MAX` if it runs into an infeasible plan, and the
+    /// vehicle it places first.
+    fn greedy(&mut self, start: u32, counts: &[usize], forbid: Option<usize>) -> (i64, Option<usize>) {
         let pb = self.pb;
         let n = pb.candidates.len();
         let mut counts = counts.to_vec();
         let mut cur = start;
         let placed: usize = counts.iter().sum();
+        let mut first = None;
         for step in placed..n {
             let mut best: Option<(i64, u32, usize, usize, Plan)> = None;
             for (l, lane) in pb.lanes.iter().enumerate() {
@@ -460,7 +584,7 @@ impl<'a> Dp<'a> {
                     continue;
                 }
                 let Some(p) = self.plan_next(cur, l, i) else {
-                    return i64::MAX;
+                    return (i64::MAX, first);
                 };
                 let t = pb.term(i, &p, n - step - 1);
                 if best.as_ref().is_none_or(|b| (t, pb.rank[i]) < (b.0, b.1)) {
@@ -468,47 +592,84 @@ impl<'a> Dp<'a> {
                 }
             }
             let Some((t, _, l, i, p)) = best else {
-                return i64::MAX;
+                return (i64::MAX, first);
             };
+            first = first.or(Some(i));
             let cost = self.labels[cur as usize].cost + t;
-            cur = self.push_child(cur, l, i, p, cost, i64::MIN);
+            cur = self.place(cur, l, i, p, cost);
             counts[l] += 1;
         }
-        self.labels[cur as usize].cost
+        (self.labels[cur as usize].cost, first)
     }
 
-    pub(super) fn run(mut self, prefix: &[usize], forbid: Option<usize>) -> Option<Solution> {
+    /// Whether complete label `a` comes before `b`: lower cost, then the
+    /// tie-break.
+    fn before(&mut self, a: u32, b: u32) -> bool {
+        let (la, lb) = (self.labels[a as usize], self.labels[b as usize]);
+        la.cost < lb.cost
+            || (la.cost == lb.cost && self.key_cmp(la.node, lb.node, None) == Ordering::Less)
+    }
+
+    /// The order and plans of a complete label.
+    fn solution(&self, label: u32) -> Solution {
+        let label = self.labels[label as usize];
+        let mut order = Vec::with_capacity(self.pb.candidates.len());
+        let mut plans = Vec::with_capacity(self.pb.candidates.len());
+        let mut node = label.node;
+        while node != NONE {
+            let nd = &self.nodes[node as usize];
+            order.push(nd.vehicle);
+            plans.push(nd.plan);
+            node = nd.parent;
+        }
+        order.reverse();
+        plans.reverse();
+        Solution {
+            order,
+            cost_q: label.cost,
+            plans,
+        }
+    }
+
+    /// The `keep` best orders that start with `prefix` and, if `forbid` is
+    /// given, do not place that vehicle right after it; best first, fewer
+    /// when fewer are feasible.
+    pub(super) fn run(mut self, prefix: &[usize], forbid: Option<usize>) -> Vec<Solution> {
         let pb = self.pb;
         let n = pb.candidates.len();
         let n_lanes = pb.lanes.len();
         let n_states: usize = pb.lanes.iter().map(|l| l.len() + 1).product();
         let full = n_states - 1;
-        let empty = Label {
-            cost: 0,
-            bound: i64::MIN,
-            node: NONE,
-            next: NONE,
-        };
-        let mut cur = self.push_label(empty, None, 0);
+        let mut cur = self.push_empty();
         let mut counts = vec![0usize; n_lanes];
         let mut state = 0usize;
         // The forced prefix, placed in order.
         for (k, &i) in prefix.iter().enumerate() {
-            let l = *pb.lane_of.get(i)?;
+            let Some(&l) = pb.lane_of.get(i) else {
+                return Vec::new();
+            };
             if pb.lanes[l].get(counts[l]) != Some(&i) {
-                return None;
+                return Vec::new();
             }
-            let p = self.plan_next(cur, l, i)?;
+            let Some(p) = self.plan_next(cur, l, i) else {
+                return Vec::new();
+            };
             let cost = self.labels[cur as usize].cost + pb.term(i, &p, n - k - 1);
-            // No bound: with slack, later terms can be negative.
-            cur = self.push_child(cur, l, i, p, cost, i64::MIN);
+            cur = self.place(cur, l, i, p, cost);
             counts[l] += 1;
             state += self.weights[l];
         }
         let start = cur;
         // With two vehicles or fewer left there is next to nothing to prune.
         if n - prefix.len() > 2 {
-            self.incumbent = self.greedy(start, &counts, forbid);
+            let (g1, first) = self.greedy(start, &counts, forbid);
+            self.incumbent = match (self.keep, forbid, first) {
+                (1, _, _) => g1,
+                // A second order, distinct from the first by its first
+                // vehicle: the pair bounds the runner-up.
+                (_, None, Some(f)) if g1 < i64::MAX => g1.max(self.greedy(start, &counts, Some(f)).0),
+                _ => i64::MAX,
+            };
         }
         self.head = vec![NONE; n_states];
         self.head[state] = start;
@@ -589,50 +750,37 @@ impl<'a> Dp<'a> {
                         let ns = s + self.weights[l];
                         let len = pb.lanes[l].len();
                         let pair_ahead = pairs - usize::from(len == counts[l] + 2) > 0;
-                        self.insert(ns, li, l, i, p, cost, bound, pair_ahead, &counts);
+                        let st = Step {
+                            parent: li,
+                            lane: l,
+                            vehicle: i,
+                            plan: p,
+                            cost,
+                            bound,
+                        };
+                        self.insert(ns, st, pair_ahead, &counts);
                         if ns == full {
-                            self.incumbent = self.incumbent.min(cost);
+                            self.record_complete(cost);
                         }
                     }
                 }
                 li = next_label;
             }
         }
-        // The best complete label: lowest cost, then the tie-break.
-        let mut best = NONE;
+        // The `keep` best complete labels: lowest cost, then the tie-break.
+        let mut best: Vec<u32> = Vec::with_capacity(self.keep + 1);
         let mut e = self.head[full];
         while e != NONE {
-            let el = self.labels[e as usize];
-            let better = best == NONE || {
-                let bl = self.labels[best as usize];
-                el.cost < bl.cost
-                    || (el.cost == bl.cost
-                        && self.key_cmp(el.node, bl.node, None) == Ordering::Less)
-            };
-            if better {
-                best = e;
+            let mut at = best.len();
+            while at > 0 && self.before(e, best[at - 1]) {
+                at -= 1;
             }
-            e = el.next;
+            if at < self.keep {
+                best.insert(at, e);
+                best.truncate(self.keep);
+            }
+            e = self.labels[e as usize].next;
         }
-        if best == NONE {
-            return None;
-        }
-        let best = self.labels[best as usize];
-        let mut order = Vec::with_capacity(n);
-        let mut plans = Vec::with_capacity(n);
-        let mut node = best.node;
-        while node != NONE {
-            let nd = &self.nodes[node as usize];
-            order.push(nd.vehicle);
-            plans.push(nd.plan);
-            node = nd.parent;
-        }
-        order.reverse();
-        plans.reverse();
-        Some(Solution {
-            order,
-            cost_q: best.cost,
-            plans,
-        })
+        best.into_iter().map(|b| self.solution(b)).collect()
     }
 }

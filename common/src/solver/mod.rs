@@ -374,25 +374,7 @@ impl Problem {
         prefix: &[usize],
         forbid: Option<usize>,
     ) -> Option<Solution> {
-        match method {
-            Method::Brute => {
-                let mut best: Option<Solution> = None;
-                for o in self.lane_consistent_orders() {
-                    if !o.starts_with(prefix)
-                        || (forbid.is_some() && o.get(prefix.len()).copied() == forbid)
-                    {
-                        continue;
-                    }
-                    if let Some(s) = self.evaluate(&o) {
-                        if best.as_ref().is_none_or(|b| self.better(&s, b)) {
-                            best = Some(s);
-                        }
-                    }
-                }
-                best
-            }
-            Method::Dp => Dp::new(self).run(prefix, forbid),
-        }
+        self.best_orders(method, prefix, forbid, 1).into_iter().next()
     }
 
     /// The least-action order.
@@ -400,21 +382,37 @@ impl Problem {
         self.solve_constrained(method, &[], None)
     }
 
-    /// The best and the second-best order (Lawler's partition of the orders
-    /// that differ from the best).
+    /// The best and the second-best order among those that start with
+    /// `prefix`, in `(J̃, tie-break)` order; `None` where there are fewer
+    /// feasible ones. The DP finds both in one run (it keeps a label unless
+    /// two others dominate it), at about the cost of the best alone.
+    pub fn solve_best_two(
+        &self,
+        method: Method,
+        prefix: &[usize],
+    ) -> (Option<Solution>, Option<Solution>) {
+        let mut two = self.best_orders(method, prefix, None, 2).into_iter();
+        (two.next(), two.next())
+    }
+
+    /// The best and the second-best order.
     pub fn solve_with_runner_up(&self, method: Method) -> (Option<Solution>, Option<Solution>) {
-        let Some(best) = self.solve(method) else {
-            return (None, None);
-        };
-        let mut second: Option<Solution> = None;
-        for k in 0..best.order.len() {
-            if let Some(s) = self.solve_constrained(method, &best.order[..k], Some(best.order[k])) {
-                if second.as_ref().is_none_or(|b| self.better(&s, b)) {
-                    second = Some(s);
-                }
-            }
+        self.solve_best_two(method, &[])
+    }
+
+    /// The `keep` best orders (1 or 2) that start with `prefix` and, if
+    /// `forbid` is given, do not place it right after; best first.
+    fn best_orders(
+        &self,
+        method: Method,
+        prefix: &[usize],
+        forbid: Option<usize>,
+        keep: usize,
+    ) -> Vec<Solution> {
+        match method {
+            Method::Brute => self.brute_best(prefix, forbid, keep),
+            Method::Dp => Dp::new(self, keep).run(prefix, forbid),
         }
-        (Some(best), second)
     }
 }
 
