@@ -8,6 +8,9 @@
 //! each over `--instances` (default 200) seeded instances. The slowest
 //! instance's seed is printed so that it can be looked at alone.
 //!
+//! `-- --one SEED N LANES` (the seed in hexadecimal, as printed) solves
+//! that instance alone, 20 times.
+//!
 //! `-- --smoke` is the quick mode for CI: N = 8..=12, 20 instances each,
 //! a few seconds in all. It prints the times and asserts nothing about
 //! them; a 100× slowdown shows in the log.
@@ -115,6 +118,30 @@ fn main() {
             .and_then(|k| args.get(k + 1))
             .map(|v| v.parse::<u64>().unwrap_or_else(|_| panic!("{name} takes a number")))
     };
+    if let Some(k) = args.iter().position(|a| a == "--one") {
+        // `--one SEED N LANES`: that instance alone, solved 20 times.
+        let arg = |j: usize| args.get(k + j).map_or("", String::as_str);
+        let seed = u64::from_str_radix(arg(1).trim_start_matches("0x"), 16)
+            .expect("--one SEED N LANES: SEED in hexadecimal");
+        let n: usize = arg(2).parse().expect("--one SEED N LANES: N a number");
+        let lanes: usize = arg(3).parse().expect("--one SEED N LANES: LANES a number");
+        let pb = instance(n, lanes, seed);
+        for _ in 0..20 {
+            let t = Instant::now();
+            let best = pb.solve(Method::Dp);
+            let t_best = t.elapsed();
+            let t = Instant::now();
+            let (_, second) = pb.solve_with_runner_up(Method::Dp);
+            println!(
+                "best {} ms, best+runner-up {} ms: costs {:?}, {:?}",
+                ms(t_best),
+                ms(t.elapsed()),
+                best.map(|s| s.cost_q),
+                second.map(|s| s.cost_q)
+            );
+        }
+        return;
+    }
     let base = value("--seed").unwrap_or(SEED);
     let (sizes, instances) = if smoke {
         (8..=12, 20)

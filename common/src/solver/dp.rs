@@ -138,6 +138,9 @@ pub(super) struct Dp<'a> {
     class_head: Vec<u32>,
     /// Followers' plans remembered per leader class.
     follow: Vec<FollowPlan>,
+    /// Per candidate, the earliest required entry (s) known to leave it no
+    /// plan when it has no leader placed (+∞ until one is known).
+    no_plan_from: Vec<f64>,
     labels: Vec<Label>,
     /// Per state, its first label.
     head: Vec<u32>,
@@ -210,6 +213,7 @@ impl<'a> Dp<'a> {
             classes: Vec::new(),
             class_head: Vec::new(),
             follow: Vec::new(),
+            no_plan_from: vec![f64::INFINITY; pb.candidates.len()],
             labels: Vec::new(),
             head: Vec::new(),
             weights,
@@ -261,12 +265,25 @@ impl<'a> Dp<'a> {
     /// among those rejected for `r1`); and if `r1` had no feasible entry,
     /// neither has any later `r2`. The strict index comparison also covers
     /// `t_in = T_free`, which is not on the grid: then `r2 < T_free`.
+    /// (Property-tested: behind a leader in the solver's
+    /// `follower_plans_are_monotone_and_reusable`, without one in the
+    /// planner's `later_requirement_never_cheaper`.)
     fn plan_next(&mut self, label: u32, l: usize, i: usize) -> Option<Plan> {
         let pb = self.pb;
         let t_req = self.required_entry(label, l);
         let ln = self.leader_node(label, l);
         if ln == NONE {
-            return plan(&pb.approaches[i], t_req, None, &pb.params);
+            // Alone on its lane so far, only the first part of the argument
+            // is needed: an infeasible search is the one that scans the
+            // whole horizon.
+            if t_req >= self.no_plan_from[i] {
+                return None;
+            }
+            let p = plan(&pb.approaches[i], t_req, None, &pb.params);
+            if p.is_none() {
+                self.no_plan_from[i] = t_req;
+            }
+            return p;
         }
         let class = self.leader_class(ln);
         let q = pb.params.entry_time_quantum_s;
@@ -565,15 +582,15 @@ impl<'a> Dp<'a> {
     /// A quick feasible completion of `start` (in the state with `counts`),
     /// honouring `forbid` for the next place: at each step the next vehicle
     /// of some lane whose own term is cheapest, ties to the lower rank. Its
-    /// cost, or `i64::MAX` if it runs into an infeasible plan, and the
-    /// vehicle it places first.
-    fn greedy(&mut self, start: u32, counts: &[usize], forbid: Option<usize>) -> (i64, Option<usize>) {
+    /// labels, one per vehicle placed, or `None` if it runs into an
+    /// infeasible plan.
+    fn greedy(&mut self, start: u32, counts: &[usize], forbid: Option<usize>) -> Option<Vec<u32>> {
         let pb = self.pb;
         let n = pb.candidates.len();
         let mut counts = counts.to_vec();
         let mut cur = start;
         let placed: usize = counts.iter().sum();
-        let mut first = None;
+        let mut chain = Vec::with_capacity(n - placed);
         for step in placed..n {
             let mut best: Option<(i64, u32, usize, usize, Plan)> = None;
             for (l, lane) in pb.lanes.iter().enumerate() {
@@ -583,23 +600,68 @@ impl<'a> Dp<'a> {
                 if step == placed && forbid == Some(i) {
                     continue;
                 }
-                let Some(p) = self.plan_next(cur, l, i) else {
-                    return (i64::MAX, first);
-                };
+                let p = self.plan_next(cur, l, i)?;
                 let t = pb.term(i, &p, n - step - 1);
                 if best.as_ref().is_none_or(|b| (t, pb.rank[i]) < (b.0, b.1)) {
                     best = Some((t, pb.rank[i], l, i, p));
                 }
             }
-            let Some((t, _, l, i, p)) = best else {
-                return (i64::MAX, first);
-            };
-            first = first.or(Some(i));
+            let (t, _, l, i, p) = best?;
             let cost = self.labels[cur as usize].cost + t;
             cur = self.place(cur, l, i, p, cost);
+            chain.push(cur);
             counts[l] += 1;
         }
-        (self.labels[cur as usize].cost, first)
+        Some(chain)
+    }
+
+    /// The cost of placing `vehicles` in order after `label`, `i64::MAX`
+    /// if one has no plan. They must keep the lanes' order.
+    fn extend(&mut self, mut label: u32, vehicles: &[usize]) -> i64 {
+        let pb = self.pb;
+        let n = pb.candidates.len();
+        let mut placed = n - vehicles.len();
+        for &i in vehicles {
+            let l = pb.lane_of[i];
+            let Some(p) = self.plan_next(label, l, i) else {
+                return i64::MAX;
+            };
+            placed += 1;
+            let cost = self.labels[label as usize].cost + pb.term(i, &p, n - placed);
+            label = self.place(label, l, i, p, cost);
+        }
+        self.labels[label as usize].cost
+    }
+
+    /// The cost of a feasible order other than the one `chain` completes
+    /// `start` with (its labels), `i64::MAX` if none is found: the
+    /// best of the few that swap two neighbours of different lanes near the
+    /// end, where a swap re-plans the fewest vehicles and often costs
+    /// little (the last vehicles are the least delayed by the others).
+    fn second_order(&mut self, start: u32, chain: &[u32], forbid: Option<usize>) -> i64 {
+        let pb = self.pb;
+        let order: Vec<usize> = chain
+            .iter()
+            .map(|&e| self.nodes[self.labels[e as usize].node as usize].vehicle)
+            .collect();
+        let mut best = i64::MAX;
+        let mut tried = 0;
+        for k in (0..order.len().saturating_sub(1)).rev() {
+            if tried == 3 {
+                break;
+            }
+            if pb.lane_of[order[k]] == pb.lane_of[order[k + 1]]
+                || (k == 0 && forbid == Some(order[1]))
+            {
+                continue;
+            }
+            tried += 1;
+            let from = if k == 0 { start } else { chain[k - 1] };
+            let mut rest = order[k..].to_vec();
+            rest.swap(0, 1);
+            best = best.min(self.extend(from, &rest));
+        }
+        best
     }
 
     /// Whether complete label `a` comes before `b`: lower cost, then the
@@ -662,14 +724,15 @@ impl<'a> Dp<'a> {
         let start = cur;
         // With two vehicles or fewer left there is next to nothing to prune.
         if n - prefix.len() > 2 {
-            let (g1, first) = self.greedy(start, &counts, forbid);
-            self.incumbent = match (self.keep, forbid, first) {
-                (1, _, _) => g1,
-                // A second order, distinct from the first by its first
-                // vehicle: the pair bounds the runner-up.
-                (_, None, Some(f)) if g1 < i64::MAX => g1.max(self.greedy(start, &counts, Some(f)).0),
-                _ => i64::MAX,
-            };
+            if let Some(chain) = self.greedy(start, &counts, forbid) {
+                let g1 = chain.last().map_or(i64::MAX, |&e| self.labels[e as usize].cost);
+                self.incumbent = match self.keep {
+                    1 => g1,
+                    // With a second distinct order, the pair bounds the
+                    // runner-up.
+                    _ => g1.max(self.second_order(start, &chain, forbid)),
+                };
+            }
         }
         self.head = vec![NONE; n_states];
         self.head[state] = start;

@@ -157,6 +157,43 @@ proptest! {
     }
 }
 
+/// The two best orders that keep `prefix`, by the full enumeration sorted
+/// as brute force ranks them: cost, then the tie-break on (`T_free`, id).
+fn two_best_by_enumeration(pb: &Problem, prefix: &[usize]) -> Vec<(Vec<usize>, i64)> {
+    pb.all_orders()
+        .into_iter()
+        .filter(|(o, _)| o.starts_with(prefix))
+        .filter_map(|(o, s)| s.map(|s| (o, s.cost_q)))
+        .take(2)
+        .collect()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(1000))]
+
+    /// The DP's best and runner-up after a forced prefix (as the consensus
+    /// asks for them, behind the committed vehicles) equal the first two
+    /// of the enumeration, order and cost: ties, instances with one
+    /// feasible order or none, and infeasible prefixes included.
+    #[test]
+    fn best_two_after_a_prefix_equal_enumeration(
+        pb in problem_with_slack(7),
+        pick in any::<prop::sample::Index>(),
+        cut in 0usize..4,
+    ) {
+        let orders = pb.lane_consistent_orders();
+        let order = pick.get(&orders);
+        let prefix = &order[..cut.min(order.len())];
+        let (best, second) = pb.solve_best_two(Method::Dp, prefix);
+        let want = two_best_by_enumeration(&pb, prefix);
+        prop_assert_eq!(best.map(|s| (s.order, s.cost_q)), want.first().cloned());
+        prop_assert_eq!(second.map(|s| (s.order, s.cost_q)), want.get(1).cloned());
+        let (bb, bs) = pb.solve_best_two(Method::Brute, prefix);
+        prop_assert_eq!(bb.map(|s| (s.order, s.cost_q)), want.first().cloned());
+        prop_assert_eq!(bs.map(|s| (s.order, s.cost_q)), want.get(1).cloned());
+    }
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(500))]
 
