@@ -116,7 +116,10 @@ fn main() {
         args.iter()
             .position(|a| a == name)
             .and_then(|k| args.get(k + 1))
-            .map(|v| v.parse::<u64>().unwrap_or_else(|_| panic!("{name} takes a number")))
+            .map(|v| {
+                v.parse::<u64>()
+                    .unwrap_or_else(|_| panic!("{name} takes a number"))
+            })
     };
     if let Some(k) = args.iter().position(|a| a == "--one") {
         // `--one SEED N LANES`: that instance alone, solved 20 times.

@@ -501,7 +501,11 @@ impl<'a> Dp<'a> {
                 return (false, false);
             }
             if el.cost == st.cost {
-                let ord = dp.key_cmp(el.node, dp.labels[st.parent as usize].node, Some(st.vehicle));
+                let ord = dp.key_cmp(
+                    el.node,
+                    dp.labels[st.parent as usize].node,
+                    Some(st.vehicle),
+                );
                 e_dom &= ord != Ordering::Greater;
                 n_dom &= ord != Ordering::Less;
             }
@@ -725,7 +729,9 @@ impl<'a> Dp<'a> {
         // With two vehicles or fewer left there is next to nothing to prune.
         if n - prefix.len() > 2 {
             if let Some(chain) = self.greedy(start, &counts, forbid) {
-                let g1 = chain.last().map_or(i64::MAX, |&e| self.labels[e as usize].cost);
+                let g1 = chain
+                    .last()
+                    .map_or(i64::MAX, |&e| self.labels[e as usize].cost);
                 self.incumbent = match self.keep {
                     1 => g1,
                     // With a second distinct order, the pair bounds the

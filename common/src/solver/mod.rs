@@ -374,7 +374,9 @@ impl Problem {
         prefix: &[usize],
         forbid: Option<usize>,
     ) -> Option<Solution> {
-        self.best_orders(method, prefix, forbid, 1).into_iter().next()
+        self.best_orders(method, prefix, forbid, 1)
+            .into_iter()
+            .next()
     }
 
     /// The least-action order.
