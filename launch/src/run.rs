@@ -406,23 +406,43 @@ pub async fn run(
                     failures.push(e);
                     break Err("spawn failed".into());
                 }
-                // crash faults: SIGKILL the named agents at their time
+                // crash faults: SIGKILL the named agents at their time —
+                // or, for one whose vehicle has not arrived yet, once it
+                // has (its token is then up, and the world takes its
+                // vehicle over as lost); never silently dropped
                 let mut i = 0;
                 while i < crash.len() {
-                    if crash[i].1 <= t {
-                        let (id, _) = crash.remove(i);
-                        if let Some((_, c)) = agents.iter_mut().find(|(a, _)| *a == id) {
-                            tracing::warn!(id = %id, t, "crash fault: killing agent");
-                            let _ = c.start_kill();
-                            let k = (t / scenario.params.tick_s).round() as u64;
-                            fault_events.push(serde_json::json!({
-                                "k": k, "t": t, "event": "fault", "fault": "crash", "vehicle": id,
-                            }));
-                            crash_causes.insert(id, format!("injected crash (SIGKILL) at {t:.1} s"));
+                    let (id, at_s) = (crash[i].0.clone(), crash[i].1);
+                    let arrival = demand.iter().find(|a| a.id.as_str() == id).map_or(0.0, |a| a.time_s);
+                    if at_s.max(arrival) > t {
+                        i += 1;
+                        continue;
+                    }
+                    let spawned = demand[..next].iter().any(|a| a.id.as_str() == id);
+                    let k = (t / scenario.params.tick_s).round() as u64;
+                    if let Some((_, c)) = agents.iter_mut().find(|(a, _)| *a == id) {
+                        tracing::warn!(id = %id, t, "crash fault: killing agent");
+                        let _ = c.start_kill();
+                        let mut e = serde_json::json!({
+                            "k": k, "t": t, "event": "fault", "fault": "crash", "vehicle": id,
+                        });
+                        if at_s < arrival {
+                            e["asked_at_s"] = at_s.into();
                         }
+                        fault_events.push(e);
+                        crash_causes.insert(id, format!("injected crash (SIGKILL) at {t:.1} s"));
+                    } else if spawned {
+                        // its vehicle had already left, its agent exited
+                        tracing::warn!(id = %id, t, "crash fault: agent already exited, nothing to kill");
+                        fault_events.push(serde_json::json!({
+                            "k": k, "t": t, "event": "fault_skipped", "fault": "crash", "vehicle": id,
+                            "why": "its agent had already exited",
+                        }));
                     } else {
                         i += 1;
+                        continue;
                     }
+                    crash.remove(i);
                 }
                 // reap finished agents
                 let mut k = 0;
@@ -452,6 +472,15 @@ pub async fn run(
         }
     };
     progress.finish();
+    // crashes whose time (or vehicle) never came before the run ended
+    for (id, at_s) in crash.drain(..) {
+        tracing::warn!(id = %id, at_s, "crash fault: the run ended first");
+        fault_events.push(serde_json::json!({
+            "k": (last_t / scenario.params.tick_s).round() as u64, "t": last_t,
+            "event": "fault_skipped", "fault": "crash", "vehicle": id, "asked_at_s": at_s,
+            "why": "the run ended before its time or its vehicle came",
+        }));
+    }
     if world_status.is_err() {
         // a spawn failed while the world ran: stop it before the agents
         let _ = world.start_kill();
