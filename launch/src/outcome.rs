@@ -283,7 +283,10 @@ mod tests {
         assert!(!unmeasured.contains("AGREED") && unmeasured.contains("NOT MEASURED"));
         // one vehicle alone has nobody to agree with
         assert_eq!(headline(Outcome::Ok, None, 1), "SAFE and AGREED");
-        assert_eq!(headline(Outcome::Stuck, None, 77), Outcome::Stuck.headline());
+        assert_eq!(
+            headline(Outcome::Stuck, None, 77),
+            Outcome::Stuck.headline()
+        );
     }
 
     #[test]

@@ -292,15 +292,22 @@ pub fn merge_agent_records(run_dir: &Path) -> Result<AgentCounts, String> {
             out.agent_ticks += n("ticks").unwrap_or(0);
             out.peak_rss_kb.extend(n("peak_rss_kb"));
             if let Some(a) = v.get("decision_us").and_then(Value::as_array) {
-                out.decision_us
-                    .extend(a.iter().filter_map(Value::as_u64).map(|us| us.min(u32::MAX as u64) as u32));
+                out.decision_us.extend(
+                    a.iter()
+                        .filter_map(Value::as_u64)
+                        .map(|us| us.min(u32::MAX as u64) as u32),
+                );
             }
             let slow = v.get("slowest_decision");
             let us = slow.and_then(|s| s.get("us")).and_then(Value::as_u64);
             let k = slow.and_then(|s| s.get("k")).and_then(Value::as_u64);
             if let (Some(us), Some(k)) = (us, k) {
                 let us = us.min(u32::MAX as u64) as u32;
-                if out.slowest_decision.as_ref().is_none_or(|(m, _, _)| us > *m) {
+                if out
+                    .slowest_decision
+                    .as_ref()
+                    .is_none_or(|(m, _, _)| us > *m)
+                {
                     let id = name.trim_end_matches(".counts.json").to_string();
                     out.slowest_decision = Some((us, id, k));
                 }
@@ -349,7 +356,10 @@ fn decision_times(counts: &AgentCounts) -> Vec<(String, Value)> {
         ("decision_ms_max".to_string(), ms(1.0).into()),
     ];
     if let Some((_, id, k)) = &counts.slowest_decision {
-        out.push(("slowest_decision".to_string(), json!({"vehicle": id, "k": k})));
+        out.push((
+            "slowest_decision".to_string(),
+            json!({"vehicle": id, "k": k}),
+        ));
     }
     out
 }
@@ -535,7 +545,10 @@ pub fn summarize(
     }
     extra.extend(decision_times(&counts));
     // the world's tick, phase by phase (ms per tick)
-    if let Some(phases) = world.get("tick_ms").filter(|v| v.as_object().is_some_and(|o| !o.is_empty())) {
+    if let Some(phases) = world
+        .get("tick_ms")
+        .filter(|v| v.as_object().is_some_and(|o| !o.is_empty()))
+    {
         extra.insert("world_tick_ms".into(), phases.clone());
     }
     let mut rss = counts.peak_rss_kb.clone();

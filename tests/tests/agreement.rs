@@ -104,11 +104,20 @@ fn a_clean_lockstep_run_agrees_at_every_tick() {
     assert!(episodes(&s).is_empty(), "{s}");
     // The same run's decisions were timed, every tick of every agent.
     let ms = |k: &str| s[k].as_f64().unwrap_or_else(|| panic!("{k} in {s}"));
-    let (p50, p99, max) = (ms("decision_ms_p50"), ms("decision_ms_p99"), ms("decision_ms_max"));
+    let (p50, p99, max) = (
+        ms("decision_ms_p50"),
+        ms("decision_ms_p99"),
+        ms("decision_ms_max"),
+    );
     assert!(0.0 < p50 && p50 <= p99 && p99 <= max, "{s}");
-    let slowest = s["slowest_decision"]["vehicle"].as_str().expect("slowest vehicle");
+    let slowest = s["slowest_decision"]["vehicle"]
+        .as_str()
+        .expect("slowest vehicle");
     assert!(slowest.starts_with('v'), "{s}");
-    assert!(s["slowest_decision"]["k"].as_u64().is_some_and(|k| k > 0), "{s}");
+    assert!(
+        s["slowest_decision"]["k"].as_u64().is_some_and(|k| k > 0),
+        "{s}"
+    );
 }
 
 #[test]

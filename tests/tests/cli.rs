@@ -340,11 +340,12 @@ fn bad_snapshots_exit_2_naming_the_field() {
 
 /// The smoke scenario with `drain_s` replaced, written into `dir`.
 fn smoke_with_drain(dir: &std::path::Path, drain_s: f64) -> std::path::PathBuf {
-    let text = std::fs::read_to_string(repo().join("scenarios/cross-smoke.toml")).unwrap();
+    let text = std::fs::read_to_string(repo().join("scenarios/cross-smoke.toml"))
+        .expect("the smoke scenario is in the repository");
     let changed = text.replace("drain_s = 120.0", &format!("drain_s = {drain_s:.1}"));
     assert!(changed != text, "the smoke scenario changed shape");
     let path = dir.join("smoke-drain.toml");
-    std::fs::write(&path, changed).unwrap();
+    std::fs::write(&path, changed).expect("the test's scratch directory is writable");
     path
 }
 

@@ -152,17 +152,21 @@ fn a_crash_before_its_vehicle_arrives_waits_for_it_and_one_after_the_run_is_said
     // v0008 is asked to crash at 0 s, before its vehicle arrives: it is
     // killed once it has (not dropped, not before the world knows it);
     // v0002's crash comes after the run has ended: said, not injected
-    let s = faulty_run("crash-early", &["--crash", "v0008@0", "--crash", "v0002@5000"]);
+    let s = faulty_run(
+        "crash-early",
+        &["--crash", "v0008@0", "--crash", "v0002@5000"],
+    );
     assert_eq!(s["lost"], serde_json::json!(["v0008"]), "{s}");
     assert!(
-        s["lost_causes"]["v0008"].as_str().unwrap_or("").contains("injected crash"),
+        s["lost_causes"]["v0008"]
+            .as_str()
+            .unwrap_or("")
+            .contains("injected crash"),
         "{s}"
     );
     assert_eq!(faults_recorded(&s, "crash-early", "crash"), 1);
-    let dir = std::env::temp_dir().join(format!(
-        "etiquette-test-crash-early-{}",
-        std::process::id()
-    ));
+    let dir =
+        std::env::temp_dir().join(format!("etiquette-test-crash-early-{}", std::process::id()));
     let manifest: Value =
         serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap();
     let arrival = manifest["demand"]
@@ -182,7 +186,10 @@ fn a_crash_before_its_vehicle_arrives_waits_for_it_and_one_after_the_run_is_said
         .iter()
         .find(|e| e["event"] == "fault" && e["vehicle"] == "v0008")
         .expect("v0008's crash event");
-    assert!(crash["t"].as_f64().unwrap() >= arrival - 1e-9, "{crash} before {arrival}");
+    assert!(
+        crash["t"].as_f64().unwrap() >= arrival - 1e-9,
+        "{crash} before {arrival}"
+    );
     assert_eq!(crash["asked_at_s"], 0.0, "{crash}");
     let skipped = events
         .iter()

@@ -148,9 +148,15 @@ impl PhaseClock {
     /// Milliseconds per tick, per phase and in total, over `ticks` ticks.
     fn per_tick_ms(&self, ticks: u64) -> BTreeMap<String, f64> {
         let per = |d: Duration| round6(d.as_secs_f64() * 1e3 / ticks.max(1) as f64);
-        let mut out: BTreeMap<String, f64> =
-            self.totals.iter().map(|(p, d)| (p.to_string(), per(*d))).collect();
-        out.insert("total".into(), per(self.totals.iter().map(|(_, d)| *d).sum()));
+        let mut out: BTreeMap<String, f64> = self
+            .totals
+            .iter()
+            .map(|(p, d)| (p.to_string(), per(*d)))
+            .collect();
+        out.insert(
+            "total".into(),
+            per(self.totals.iter().map(|(_, d)| *d).sum()),
+        );
         out
     }
 }
