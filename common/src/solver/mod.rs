@@ -44,9 +44,12 @@
 //!   plans are remembered per leader plan, reused only where the planner's
 //!   fixed candidate grid makes the answer provably the same.
 //!
-//! The runner-up (second-best order) comes from Lawler's partition: the best
-//! order among those that agree with the best on the first `k` vehicles and
-//! differ at the `k`-th, minimised over `k`.
+//! The runner-up (second-best order) comes from the same run
+//! ([`Problem::solve_best_two`]): a 2-best label DP keeps a label unless
+//! *two* distinct kept labels dominate it. Dominance is transitive and the
+//! `(J̃, tie-break)` order is total, so no prefix of the second-best order
+//! is ever dominated twice; the prune threshold is the second-best known
+//! order. Brute force ranks every order once and takes the first two.
 
 use std::cmp::Ordering;
 use std::fmt;
