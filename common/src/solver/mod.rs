@@ -49,7 +49,7 @@
 //! *two* distinct kept labels dominate it. Dominance is transitive and the
 //! `(J̃, tie-break)` order is total, so no prefix of the second-best order
 //! is ever dominated twice; the prune threshold is the second-best known
-//! order. Brute force ranks every order once and takes the first two.
+//! order. Brute force evaluates every order once and keeps the best two.
 
 use std::cmp::Ordering;
 use std::fmt;
