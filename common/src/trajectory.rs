@@ -170,15 +170,36 @@ impl Trajectory {
     /// coordinate. Exact: on every piece the difference is a cubic, and its
     /// minimum is at an end or at a root of its derivative.
     pub fn min_gap_to(&self, leader: &Trajectory, offset: f64, t_end: f64) -> f64 {
-        let mut breaks: Vec<f64> =
-            Vec::with_capacity(self.segments.len() + leader.segments.len() + 2);
-        breaks.push(0.0);
-        breaks.extend(self.segments.iter().map(Segment::t1));
-        breaks.extend(leader.segments.iter().map(Segment::t1));
-        breaks.push(t_end);
-        breaks.retain(|t| *t >= 0.0 && *t <= t_end);
-        breaks.sort_by(f64::total_cmp);
-        breaks.dedup();
+        // The breakpoints, on the stack for the usual few segments (this
+        // runs at every candidate entry of every follower search).
+        let n = self.segments.len() + leader.segments.len() + 2;
+        let mut stack = [0.0_f64; 32];
+        let mut heap = Vec::new();
+        let buf: &mut [f64] = if n <= stack.len() {
+            &mut stack[..n]
+        } else {
+            heap.resize(n, 0.0);
+            &mut heap
+        };
+        let mut len = 0;
+        let all = std::iter::once(0.0)
+            .chain(self.segments.iter().map(Segment::t1))
+            .chain(leader.segments.iter().map(Segment::t1))
+            .chain(std::iter::once(t_end));
+        for t in all.filter(|t| *t >= 0.0 && *t <= t_end) {
+            buf[len] = t;
+            len += 1;
+        }
+        let breaks = &mut buf[..len];
+        breaks.sort_unstable_by(f64::total_cmp);
+        let mut kept = 0;
+        for i in 0..breaks.len() {
+            if kept == 0 || breaks[i] != breaks[kept - 1] {
+                breaks[kept] = breaks[i];
+                kept += 1;
+            }
+        }
+        let breaks = &breaks[..kept];
         let gap = |t: f64| leader.at(t).s + offset - self.at(t).s;
         let mut best = gap(0.0);
         for w in breaks.windows(2) {
