@@ -351,11 +351,20 @@ pub async fn run(
     let mut world = spawn_child(&exe, &world_args, &run_dir.join("logs").join("world.log"))?;
     let mut agents: Vec<(String, Child)> = Vec::new();
     let mut next = 0usize;
-    let mut crash: Vec<(String, f64)> = scenario
+    // (vehicle, asked for at, due at): a crash asked for before its
+    // vehicle arrives is due when it has (its token is then up, and the
+    // world takes its vehicle over as lost)
+    let mut crash: Vec<(String, f64, f64)> = scenario
         .faults
         .crash
         .iter()
-        .map(|c| (c.vehicle.to_string(), c.at_s))
+        .map(|c| {
+            let arrival = demand
+                .iter()
+                .find(|a| a.id == c.vehicle)
+                .map_or(0.0, |a| a.time_s);
+            (c.vehicle.to_string(), c.at_s, c.at_s.max(arrival))
+        })
         .collect();
     let crashed = |id: &str| {
         scenario
@@ -406,43 +415,33 @@ pub async fn run(
                     failures.push(e);
                     break Err("spawn failed".into());
                 }
-                // crash faults: SIGKILL the named agents at their time —
-                // or, for one whose vehicle has not arrived yet, once it
-                // has (its token is then up, and the world takes its
-                // vehicle over as lost); never silently dropped
+                // crash faults: SIGKILL the named agents when due; never
+                // silently dropped (an agent is spawned before its vehicle
+                // arrives, so one not running when due has exited)
                 let mut i = 0;
                 while i < crash.len() {
-                    let (id, at_s) = (crash[i].0.clone(), crash[i].1);
-                    let arrival = demand.iter().find(|a| a.id.as_str() == id).map_or(0.0, |a| a.time_s);
-                    if at_s.max(arrival) > t {
+                    if crash[i].2 > t {
                         i += 1;
                         continue;
                     }
-                    let spawned = demand[..next].iter().any(|a| a.id.as_str() == id);
+                    let (id, at_s, due) = crash.remove(i);
                     let k = (t / scenario.params.tick_s).round() as u64;
+                    let mut e = serde_json::json!({
+                        "k": k, "t": t, "event": "fault", "fault": "crash", "vehicle": id,
+                    });
+                    if at_s < due {
+                        e["asked_at_s"] = at_s.into();
+                    }
                     if let Some((_, c)) = agents.iter_mut().find(|(a, _)| *a == id) {
                         tracing::warn!(id = %id, t, "crash fault: killing agent");
                         let _ = c.start_kill();
-                        let mut e = serde_json::json!({
-                            "k": k, "t": t, "event": "fault", "fault": "crash", "vehicle": id,
-                        });
-                        if at_s < arrival {
-                            e["asked_at_s"] = at_s.into();
-                        }
-                        fault_events.push(e);
                         crash_causes.insert(id, format!("injected crash (SIGKILL) at {t:.1} s"));
-                    } else if spawned {
-                        // its vehicle had already left, its agent exited
-                        tracing::warn!(id = %id, t, "crash fault: agent already exited, nothing to kill");
-                        fault_events.push(serde_json::json!({
-                            "k": k, "t": t, "event": "fault_skipped", "fault": "crash", "vehicle": id,
-                            "why": "its agent had already exited",
-                        }));
                     } else {
-                        i += 1;
-                        continue;
+                        tracing::warn!(id = %id, t, "crash fault: agent already exited, nothing to kill");
+                        e["event"] = "fault_skipped".into();
+                        e["why"] = "its agent had already exited".into();
                     }
-                    crash.remove(i);
+                    fault_events.push(e);
                 }
                 // reap finished agents
                 let mut k = 0;
@@ -473,7 +472,7 @@ pub async fn run(
     };
     progress.finish();
     // crashes whose time (or vehicle) never came before the run ended
-    for (id, at_s) in crash.drain(..) {
+    for (id, at_s, _) in crash.drain(..) {
         tracing::warn!(id = %id, at_s, "crash fault: the run ended first");
         fault_events.push(serde_json::json!({
             "k": (last_t / scenario.params.tick_s).round() as u64, "t": last_t,
