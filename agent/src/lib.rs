@@ -266,13 +266,9 @@ pub async fn run(
         })
         .await
         .map_err(bus)?;
-    // 3. Liveliness last: the world inserts the vehicle once it sees this.
-    let _token = session
-        .liveliness()
-        .declare_token(keys.alive(&me))
-        .await
-        .map_err(bus)?;
-
+    // 3. The audit files, before the token: an agent that cannot keep
+    // its audit never takes the road (it exits, and its vehicle enters
+    // lost).
     std::fs::create_dir_all(cfg.run_dir.join("agents"))?;
     let mut audit = BufWriter::new(File::create(
         cfg.run_dir.join("agents").join(format!("{me}.jsonl")),
@@ -286,6 +282,13 @@ pub async fn run(
             .join("agents")
             .join(format!("{me}.faults.jsonl")),
     )?);
+    // 4. Liveliness last: the world inserts the vehicle once it sees this.
+    let _token = session
+        .liveliness()
+        .declare_token(keys.alive(&me))
+        .await
+        .map_err(bus)?;
+
     let mut shield_ticks: u64 = 0;
     let mut ticks: u64 = 0;
     // each tick's decision time (µs), and the slowest one's tick

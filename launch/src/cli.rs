@@ -78,7 +78,8 @@ enum Command {
         out: Option<PathBuf>,
         #[command(flatten)]
         faults: Box<FaultArgs>,
-        /// Wall-clock seconds to wait for an agent before declaring it unresponsive.
+        /// Wall-clock seconds to wait for an agent: for its command before declaring
+        /// it unresponsive; for its liveliness token before its vehicle enters lost.
         #[arg(long, default_value_t = 10.0, value_parser = parse_timeout)]
         agent_timeout_s: f64,
         /// Also write the run as an MCAP file (for Foxglove).
@@ -111,7 +112,8 @@ enum Command {
         /// The agents' ordering policy.
         #[arg(long, value_enum, default_value_t = PolicyArg::LeastAction)]
         policy: PolicyArg,
-        /// Wall-clock seconds to wait for an agent before declaring it unresponsive.
+        /// Wall-clock seconds to wait for an agent: for its command before declaring
+        /// it unresponsive; for its liveliness token before its vehicle enters lost.
         #[arg(long, default_value_t = 10.0, value_parser = parse_timeout)]
         agent_timeout_s: f64,
         /// Uniform extra beacon delay in 0..=N ticks, in every cell.

@@ -403,6 +403,30 @@ pub async fn run(
         kill_all(&mut agents).await;
         return Err(e);
     }
+    // reap finished agents: one that ended badly, not by an injected
+    // crash, died on its own and its vehicle is lost
+    let reap = |t: f64,
+                agents: &mut Vec<(String, Child)>,
+                fault_events: &mut Vec<serde_json::Value>,
+                died: &mut BTreeMap<String, String>| {
+        let mut k = 0;
+        while k < agents.len() {
+            match agents[k].1.try_wait() {
+                Ok(Some(status)) => {
+                    let (id, _) = agents.remove(k);
+                    if !status.success() && !crashed(&id) {
+                        tracing::warn!(id = %id, t, %status, "agent died: its vehicle is lost");
+                        let cause = format!("exited with {status}");
+                        fault_events.push(died_event(t, scenario.params.tick_s, &id, &cause));
+                        died.insert(id, cause);
+                    }
+                }
+                _ => k += 1,
+            }
+        }
+    };
+    let mut reap_timer = tokio::time::interval(std::time::Duration::from_millis(250));
+    reap_timer.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut progress = Progress::new(scenario.end_s(), demand.len(), opts.progress);
     let world_status = loop {
         tokio::select! {
@@ -443,24 +467,12 @@ pub async fn run(
                     }
                     fault_events.push(e);
                 }
-                // reap finished agents
-                let mut k = 0;
-                while k < agents.len() {
-                    match agents[k].1.try_wait() {
-                        Ok(Some(status)) => {
-                            let (id, _) = agents.remove(k);
-                            if !status.success() && !crashed(&id) {
-                                tracing::warn!(id = %id, t, %status, "agent died: its vehicle is lost");
-                                let cause = format!("exited with {status}");
-                                fault_events.push(died_event(t, scenario.params.tick_s, &id, &cause));
-                                died.insert(id, cause);
-                            }
-                        }
-                        _ => k += 1,
-                    }
-                }
+                reap(t, &mut agents, &mut fault_events, &mut died);
                 peak = peak.max(agents.len() + 1);
             }
+            // also while the clock stands (the world waiting for an agent
+            // that died before it came up): a death is seen when it happens
+            _ = reap_timer.tick() => reap(last_t, &mut agents, &mut fault_events, &mut died),
             _ = &mut shutdown => {
                 let _ = world.start_kill();
                 let _ = world.wait().await;
@@ -542,7 +554,16 @@ pub async fn run(
                 .get(id)
                 .or_else(|| crash_causes.get(id))
                 .cloned()
-                .unwrap_or_else(|| "its liveliness token vanished".into());
+                .unwrap_or_else(|| {
+                    if summary.never_up.contains(id) {
+                        format!(
+                            "its agent never declared its liveliness token within {:.1} s",
+                            opts.agent_timeout.as_secs_f64()
+                        )
+                    } else {
+                        "its liveliness token vanished".into()
+                    }
+                });
             (id.clone(), cause)
         })
         .collect();

@@ -73,6 +73,9 @@ pub struct Summary {
     pub mode: Value,
     /// Vehicles whose agent was lost.
     pub lost: Vec<String>,
+    /// Of the `lost`, those whose agent never declared its liveliness token
+    /// (`world.json`): they entered the network lost.
+    pub never_up: Vec<String>,
     /// Vehicles that did not complete because a lost vehicle stopped ahead
     /// of them on their route (it stays there, an obstacle).
     pub blocked: Vec<String>,
@@ -205,9 +208,11 @@ fn strings(v: &Value) -> Vec<String> {
         .unwrap_or_default()
 }
 
-/// An agent's decision audit, `agents/<id>.jsonl` (not its fault record).
-fn is_audit(f: &Path) -> bool {
-    f.extension().is_some_and(|e| e == "jsonl")
+/// An agent's decision audit, `agents/<id>.jsonl` (not its fault record;
+/// a file: whatever else is at that path is not an audit).
+pub(crate) fn is_audit(f: &Path) -> bool {
+    f.is_file()
+        && f.extension().is_some_and(|e| e == "jsonl")
         && f.file_stem()
             .and_then(|s| s.to_str())
             .is_some_and(|s| !s.contains('.'))
@@ -609,6 +614,14 @@ pub fn summarize(
         policy: serde_json::to_value(m.policy).unwrap_or(Value::Null),
         mode: serde_json::to_value(m.mode).unwrap_or(Value::Null),
         lost,
+        never_up: world["never_up"]
+            .as_array()
+            .map(|a| {
+                a.iter()
+                    .filter_map(|v| v.as_str().map(str::to_owned))
+                    .collect()
+            })
+            .unwrap_or_default(),
         blocked,
         unresponsive_ticks: world["unresponsive"].as_u64().unwrap_or(0),
         rejected_messages: rejected,

@@ -250,12 +250,17 @@ fn on_the_road(run_dir: &std::path::Path, id: &str) -> bool {
     std::fs::read_to_string(run_dir.join("trajectories.csv")).is_ok_and(|t| t.contains(&needle))
 }
 
-#[test]
-fn an_agent_killed_from_outside_is_lost_and_the_record_is_written() {
+/// Starts `etiquette run scenarios/cross-smoke.toml --seed 11 --out DIR`
+/// with `flags` in the background: the launcher's PID, and the channel on
+/// which its output arrives when it exits.
+fn smoke_run_in_background(
+    d: &str,
+    flags: &[&str],
+) -> (
+    u32,
+    std::sync::mpsc::Receiver<std::io::Result<std::process::Output>>,
+) {
     use std::process::{Command, Stdio};
-    use std::time::{Duration, Instant};
-    let dir = scratch("sigkill");
-    let d = dir.to_str().unwrap().to_owned();
     let child = Command::new(support::BIN)
         .args([
             "run",
@@ -263,8 +268,9 @@ fn an_agent_killed_from_outside_is_lost_and_the_record_is_written() {
             "--seed",
             "11",
             "--out",
-            &d,
+            d,
         ])
+        .args(flags)
         .current_dir(support::repo())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -275,6 +281,16 @@ fn an_agent_killed_from_outside_is_lost_and_the_record_is_written() {
     std::thread::spawn(move || {
         let _ = tx.send(child.wait_with_output());
     });
+    (launcher, rx)
+}
+
+#[test]
+fn an_agent_killed_from_outside_is_lost_and_the_record_is_written() {
+    use std::process::Command;
+    use std::time::{Duration, Instant};
+    let dir = scratch("sigkill");
+    let d = dir.to_str().unwrap().to_owned();
+    let (launcher, rx) = smoke_run_in_background(&d, &[]);
     // wait (bounded) for an agent of this run whose vehicle is on the road
     // — the latest to enter, the likeliest to be driving still — and kill
     // it; the file and the process list are polled, there being no event
@@ -345,6 +361,107 @@ fn an_agent_killed_from_outside_is_lost_and_the_record_is_written() {
             .filter_map(|l| serde_json::from_str::<Value>(l).ok())
             .any(|e| e["event"] == "agent_died" && e["id"] == id.as_str()),
         "no agent_died event for {id}"
+    );
+    assert!(leftovers(&d).is_empty(), "processes outlived the run");
+}
+
+/// An agent that dies before it ever declares its liveliness token: the
+/// world waits for it the agent timeout, its vehicle enters lost, and the
+/// run's record is written. The death is made certain, not raced: the last
+/// vehicle's audit path is taken by a directory before its agent starts, so
+/// the agent cannot create its audit and exits (it keeps its audit before
+/// it takes the road).
+#[test]
+fn an_agent_that_dies_before_it_comes_up_is_lost_and_the_record_is_written() {
+    use std::time::{Duration, Instant};
+    let dir = scratch("never-up");
+    let d = dir.to_str().unwrap().to_owned();
+    let (_, rx) = smoke_run_in_background(&d, &["--agent-timeout-s", "3"]);
+    // the launcher has written the manifest and spawned the first agent
+    // (so it has cleared `agents/`): the last vehicle's agent is still
+    // seconds of simulated time away
+    let deadline = Instant::now() + Duration::from_secs(120);
+    let (first, last) = loop {
+        let ids = std::fs::read(dir.join("manifest.json"))
+            .ok()
+            .and_then(|b| serde_json::from_slice::<Value>(&b).ok())
+            .and_then(|m| {
+                let mut demand: Vec<(f64, String)> = m["demand"]
+                    .as_array()?
+                    .iter()
+                    .map(|a| {
+                        (
+                            a["time_s"].as_f64().unwrap(),
+                            a["id"].as_str().unwrap().to_owned(),
+                        )
+                    })
+                    .collect();
+                demand.sort_by(|a, b| a.0.total_cmp(&b.0));
+                Some((demand.first()?.1.clone(), demand.last()?.1.clone()))
+            });
+        if let Some((first, last)) = ids {
+            if dir.join("logs").join(format!("{first}.log")).is_file() {
+                break (first, last);
+            }
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the run did not start within 120 s"
+        );
+        assert!(rx.try_recv().is_err(), "the run ended before it started");
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    std::fs::create_dir_all(dir.join("agents").join(format!("{last}.jsonl"))).unwrap();
+    assert!(
+        !dir.join("logs").join(format!("{last}.log")).exists(),
+        "{last}'s agent started before its audit path was taken (first {first})"
+    );
+    let out = match rx.recv_timeout(RUN_DEADLINE) {
+        Ok(out) => out.unwrap(),
+        Err(_) => panic!("the run did not finish within {RUN_DEADLINE:?}"),
+    };
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    assert_eq!(out.status.code(), Some(2), "{stdout}\n{stderr}");
+    assert!(stdout.starts_with("LOST"), "{stdout}");
+    assert!(dir.join("report.html").is_file(), "no report.html");
+    let s = summary(&dir);
+    assert_eq!(s["violations"], 0, "{s}");
+    assert_eq!(s["outcome"], "lost", "{s}");
+    let named = |field: &str| {
+        s[field]
+            .as_array()
+            .is_some_and(|a| a.iter().any(|x| x == last.as_str()))
+    };
+    assert!(named("lost") && named("never_up"), "{last}: {s}");
+    let cause = s["lost_causes"][last.as_str()].as_str().unwrap_or("");
+    assert!(
+        cause.starts_with("exited with"),
+        "cause of {last}: {cause:?}"
+    );
+    let log = std::fs::read_to_string(dir.join("logs").join(format!("{last}.log"))).unwrap();
+    assert!(
+        log.contains("writing the audit file"),
+        "{last}'s log: {log}"
+    );
+    let events = std::fs::read_to_string(dir.join("events.jsonl")).unwrap();
+    let has = |what: &str| {
+        events
+            .lines()
+            .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+            .any(|e| e["event"] == what && e["id"] == last.as_str())
+    };
+    assert!(
+        has("agent_missing") && has("agent_died"),
+        "{last}: {events}"
+    );
+    // every other vehicle still completed
+    assert_eq!(
+        s["completed"].as_u64().unwrap() + 1,
+        s["vehicles"].as_u64().unwrap(),
+        "{s}"
     );
     assert!(leftovers(&d).is_empty(), "processes outlived the run");
 }

@@ -99,8 +99,6 @@ pub enum WorldError {
     Bus(String),
     /// The record could not be written.
     Io(std::io::Error),
-    /// An agent never came up.
-    AgentMissing(String),
     /// The road could not be built.
     Road(String),
     /// Shut down from outside.
@@ -112,10 +110,6 @@ impl std::fmt::Display for WorldError {
         match self {
             Self::Bus(e) => write!(f, "zenoh: {e}"),
             Self::Io(e) => write!(f, "writing the run record: {e}"),
-            Self::AgentMissing(id) => write!(
-                f,
-                "the agent of vehicle {id} never declared its liveliness token"
-            ),
             Self::Road(e) => write!(f, "road: {e}"),
             Self::Interrupted => write!(f, "interrupted"),
         }
@@ -302,7 +296,15 @@ pub async fn run(
                         Some(msg) => apply(msg, &mut tokens, &mut vehicles, &index, &mut report, k, None),
                         None => return Err(WorldError::Bus("inbound channel closed".into())),
                     },
-                    _ = tokio::time::sleep_until(deadline) => return Err(WorldError::AgentMissing(a.id.to_string())),
+                    _ = tokio::time::sleep_until(deadline) => {
+                        // it never came up (it died first, or hangs): its
+                        // vehicle enters lost, as one whose agent died
+                        // while it queued, and the run goes on
+                        tracing::warn!(id = %a.id, "agent never declared its liveliness token: its vehicle enters lost");
+                        rec.event(k, t, "agent_missing", json!({"id": a.id, "waited_s": round6(cfg.agent_timeout.as_secs_f64())}))?;
+                        tokens.gone_before_entry.insert(a.id.clone());
+                        report.never_up.push(a.id.to_string());
+                    }
                     _ = &mut shutdown => return Err(WorldError::Interrupted),
                 }
             }

@@ -21,6 +21,9 @@ pub struct WorldReport {
     pub completed: usize,
     /// Vehicles whose agent was lost.
     pub lost: Vec<String>,
+    /// Of the `lost`, those whose agent never declared its liveliness
+    /// token within the agent timeout (they entered lost).
+    pub never_up: Vec<String>,
     /// Ticks on which some agent was unresponsive.
     pub unresponsive: u64,
     /// Separation violations (pair-ticks below ε).

@@ -314,12 +314,7 @@ impl RunRecord {
                 .filter_map(Result::ok)
                 .map(|e| e.path())
                 // `<id>.jsonl` only: not `<id>.faults.jsonl` and the like.
-                .filter(|p| {
-                    p.extension().is_some_and(|x| x == "jsonl")
-                        && p.file_stem()
-                            .and_then(|s| s.to_str())
-                            .is_some_and(|s| !s.contains('.'))
-                })
+                .filter(|p| crate::summary::is_audit(p))
                 .collect();
             files.sort();
             for f in files {
