@@ -5,14 +5,30 @@ use zenoh::Config;
 /// How a process reaches the bus.
 #[derive(Debug, Clone)]
 pub enum BusMode {
-    /// The launcher's embedded router, listening on these endpoints.
-    Router(Vec<String>),
+    /// A router (the launcher's embedded one, or `etiquette router`),
+    /// listening on `listen` and linked to the routers at `connect`.
+    Router {
+        /// Endpoints it listens on.
+        listen: Vec<String>,
+        /// Other routers it links to (a mesh across hosts).
+        connect: Vec<String>,
+    },
     /// A client of these routers.
     Client(Vec<String>),
 }
 
+/// A router's session limits: `transport/unicast/max_sessions` (zenoh's
+/// default 1000, router-to-router links included) and `accept_pending`
+/// (default 100, with which only 247–287 of 1000 clients opening at once
+/// got in here; the rest failed, logged at trace level only). Raised as
+/// rmw_zenoh does, so that a burst of agents is never refused.
+pub const ROUTER_MAX_SESSIONS: u32 = 10_000;
+/// See [`ROUTER_MAX_SESSIONS`].
+pub const ROUTER_ACCEPT_PENDING: u32 = 10_000;
+
 /// A zenoh configuration: multicast scouting off, loopback only unless the
-/// user names other endpoints, and no listening at all for clients.
+/// user names other endpoints, no listening at all for clients, and a
+/// router's session limits raised.
 pub fn config(mode: &BusMode) -> Result<Config, String> {
     let mut c = Config::default();
     let set = |c: &mut Config, key: &str, value: String| {
@@ -22,14 +38,28 @@ pub fn config(mode: &BusMode) -> Result<Config, String> {
     set(&mut c, "scouting/multicast/enabled", "false".into())?;
     set(&mut c, "scouting/gossip/enabled", "false".into())?;
     match mode {
-        BusMode::Router(listen) => {
+        BusMode::Router { listen, connect } => {
             set(&mut c, "mode", "\"router\"".into())?;
             set(
                 &mut c,
                 "listen/endpoints",
                 serde_json::to_string(listen).map_err(|e| e.to_string())?,
             )?;
-            set(&mut c, "connect/endpoints", "[]".into())?;
+            set(
+                &mut c,
+                "connect/endpoints",
+                serde_json::to_string(connect).map_err(|e| e.to_string())?,
+            )?;
+            set(
+                &mut c,
+                "transport/unicast/max_sessions",
+                ROUTER_MAX_SESSIONS.to_string(),
+            )?;
+            set(
+                &mut c,
+                "transport/unicast/accept_pending",
+                ROUTER_ACCEPT_PENDING.to_string(),
+            )?;
         }
         BusMode::Client(connect) => {
             set(&mut c, "mode", "\"client\"".into())?;
@@ -57,4 +87,23 @@ pub fn free_loopback_port() -> Result<u16, String> {
         .and_then(|l| l.local_addr())
         .map(|a| a.port())
         .map_err(|e| format!("no free loopback port: {e}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_router_config_raises_the_session_limits_and_keeps_multicast_off() {
+        let c = config(&BusMode::Router {
+            listen: vec!["tcp/127.0.0.1:7447".into()],
+            connect: vec!["tcp/127.0.0.1:7448".into()],
+        })
+        .unwrap();
+        let get = |k: &str| c.get_json(k).unwrap();
+        assert_eq!(get("transport/unicast/max_sessions"), "10000");
+        assert_eq!(get("transport/unicast/accept_pending"), "10000");
+        assert_eq!(get("scouting/multicast/enabled"), "false");
+        assert_eq!(get("connect/endpoints"), r#"["tcp/127.0.0.1:7448"]"#);
+    }
 }

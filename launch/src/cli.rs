@@ -126,6 +126,21 @@ enum Command {
         #[arg(long, value_name = "P", value_parser = parse_probability)]
         duplicate: Option<f64>,
     },
+    /// Run a zenoh router: the one a run's processes reach across hosts,
+    /// each host's router linked to the others (`--connect`). Multicast
+    /// scouting is off and the session limits are raised (10 000 sessions,
+    /// 10 000 pending). Prints `router listening on ENDPOINT...` once it
+    /// listens; runs until interrupted (Ctrl-C or SIGTERM). Exit 0
+    /// interrupted, 2 a bad endpoint or a port already taken.
+    Router {
+        /// Endpoints to listen on; name an interface's address to be
+        /// reachable from other hosts.
+        #[arg(long, value_name = "ENDPOINT", default_value = "tcp/127.0.0.1:7447")]
+        listen: Vec<String>,
+        /// Other routers to link to (listing a link on one side is enough).
+        #[arg(long, value_name = "ENDPOINT")]
+        connect: Vec<String>,
+    },
     /// Write report.html for a run directory (sweep.html for a sweep
     /// directory, one with sweep.csv). Exit 0 written, 2 bad input.
     Report {
@@ -326,6 +341,20 @@ async fn ctrl_c() {
     }
 }
 
+/// Ctrl-C or SIGTERM, the way a service is stopped.
+async fn interrupted() {
+    use tokio::signal::unix::{signal, SignalKind};
+    match signal(SignalKind::terminate()) {
+        Ok(mut term) => {
+            tokio::select! {
+                () = ctrl_c() => {}
+                _ = term.recv() => {}
+            }
+        }
+        Err(_) => ctrl_c().await,
+    }
+}
+
 fn fail(msg: impl std::fmt::Display) -> ExitCode {
     eprintln!("error: {msg}");
     ExitCode::from(EXIT_BAD_INPUT)
@@ -465,6 +494,27 @@ pub fn main_entry() -> ExitCode {
                     }
                     ExitCode::from(out.outcome().exit_code())
                 }
+                Err(e) => fail(e),
+            }
+        }
+        Command::Router { listen, connect } => {
+            init_tracing();
+            let rt = match runtime(2) {
+                Ok(rt) => rt,
+                Err(e) => return fail(e),
+            };
+            let result = rt.block_on(async move {
+                let mode = BusMode::Router {
+                    listen: listen.clone(),
+                    connect,
+                };
+                let session = bus::open(&mode).await?;
+                sayln!("router listening on {}", listen.join(" "));
+                interrupted().await;
+                session.close().await.map_err(|e| e.to_string())
+            });
+            match result {
+                Ok(()) => ExitCode::SUCCESS,
                 Err(e) => fail(e),
             }
         }

@@ -207,6 +207,17 @@ impl RunOutcome {
 /// A failure: bad input or a process failure (exit 2).
 pub type RunError = String;
 
+/// The zenoh runtime of every child: one app worker, every other zenoh
+/// pool handed over to it — 2 threads of zenoh's per client instead of 6
+/// (DESIGN.md, "Zenoh across hosts and at scale"). A `ZENOH_RUNTIME` in the
+/// launcher's environment is passed on unchanged instead.
+pub const CHILD_ZENOH_RUNTIME: &str =
+    "(app: (worker_threads: 1), rx: (handover: app), tx: (handover: app), acc: (handover: app), net: (handover: app))";
+
+fn zenoh_runtime() -> String {
+    std::env::var("ZENOH_RUNTIME").unwrap_or_else(|_| CHILD_ZENOH_RUNTIME.to_owned())
+}
+
 fn spawn_child(exe: &Path, args: &[String], log: &Path) -> Result<Child, RunError> {
     let log_file =
         std::fs::File::create(log).map_err(|e| format!("cannot create {}: {e}", log.display()))?;
@@ -215,8 +226,7 @@ fn spawn_child(exe: &Path, args: &[String], log: &Path) -> Result<Child, RunErro
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::from(log_file))
-        // Fewer zenoh threads per process: lower CPU and latency (DESIGN.md).
-        .env("ZENOH_RUNTIME", "(rx: (handover: app), acc: (handover: app), tx: (handover: app), net: (handover: app))")
+        .env("ZENOH_RUNTIME", zenoh_runtime())
         .kill_on_drop(true)
         .spawn()
         .map_err(|e| format!("cannot start {}: {e}", exe.display()))
@@ -313,7 +323,10 @@ pub async fn run(
         opts.connect.clone()
     };
     let mode = if opts.connect.is_empty() {
-        BusMode::Router(endpoints.clone())
+        BusMode::Router {
+            listen: endpoints.clone(),
+            connect: Vec::new(),
+        }
     } else {
         BusMode::Client(endpoints.clone())
     };
