@@ -67,6 +67,12 @@ impl Keys {
         format!("{}/odom/{id}", self.base)
     }
 
+    /// Every vehicle's odometry (the launcher hears from it which vehicles
+    /// the world has inserted).
+    pub fn odom_all(&self) -> String {
+        format!("{}/odom/*", self.base)
+    }
+
     /// One vehicle's commands.
     pub fn cmd(&self, id: &VehicleId) -> String {
         format!("{}/cmd/{id}", self.base)

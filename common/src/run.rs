@@ -87,6 +87,28 @@ pub fn agent_ready_lead_s(m: &Manifest) -> f64 {
     (ticks * m.scenario.params.tick_s).max(2.0)
 }
 
+/// How many vehicles of one entry lane's queue outside the network have
+/// their agent's process up at once: the queue's head and the two behind
+/// it. A vehicle further back is an entry of the demand, not a process,
+/// until the queue moves up; so a run holds at most this many processes
+/// per entry lane beyond the vehicles in the network, however long the
+/// queue grows when demand exceeds what the junction serves (issue 13).
+/// Three, so that an agent is up for at least two insertions of its lane
+/// before its own (each needs the entrance clear); the world still inserts
+/// a vehicle only once its agent has been wanted for the ready lead
+/// ([`agent_ready_lead_s`]).
+pub const AGENTS_QUEUED_PER_LANE: usize = 3;
+
+/// Whether the agent of an arrival at `arrival_s` is wanted up at time
+/// `t_s`, with `ahead` vehicles of its entry lane ahead of it still outside
+/// the network: it is among the first [`AGENTS_QUEUED_PER_LANE`] of its
+/// lane's queue, and it arrives within `lead_s`. The world waits for the
+/// agents it wants (`lead_s` the ready lead); the launcher spawns them a
+/// margin earlier (the same rule, a longer lead).
+pub fn agent_wanted(arrival_s: f64, ahead: usize, t_s: f64, lead_s: f64) -> bool {
+    ahead < AGENTS_QUEUED_PER_LANE && arrival_s <= t_s + lead_s
+}
+
 /// Added (m) to the clearance two centre lines need for vehicles on them to
 /// be side by side, for rounding and for the sampling of the paths.
 pub const CLEARANCE_MARGIN_M: f64 = 0.1;
@@ -208,6 +230,12 @@ pub struct RunRoad {
 }
 
 impl RunRoad {
+    /// The entry lane of `route`: routes that start at the same point
+    /// share one, and one queue outside the network.
+    pub fn entry_lane(&self, route: usize) -> usize {
+        self.layout.lane_of(route).unwrap_or(route)
+    }
+
     /// Builds the network, finds its conflicts and sizes the zones; errors
     /// when the network cannot be built, a route passes one point twice, or
     /// a flow's vehicles would enter too close to their first zone to stop.

@@ -17,7 +17,7 @@
 //! command then exits 2 after the verdict). Only a failure of the world
 //! (or of a spawn) leaves no record.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::future::Future;
 use std::path::{Path, PathBuf};
 use std::process::Stdio;
@@ -26,7 +26,9 @@ use std::time::{Duration, Instant};
 use etiquette_common::consensus::Policy;
 use etiquette_common::faults::{Burst, Crash, Faults, Partition};
 use etiquette_common::keys::{valid_run_prefix, Keys};
-use etiquette_common::run::{agent_ready_lead_s, ClockMode, Manifest};
+use etiquette_common::run::{
+    agent_ready_lead_s, agent_wanted, ClockMode, Manifest, RunRoad, AGENTS_QUEUED_PER_LANE,
+};
 use etiquette_common::scenario::Scenario;
 use etiquette_common::wire::{self, Message};
 use tokio::process::{Child, Command};
@@ -363,7 +365,45 @@ pub async fn run(
     world_args.push(opts.agent_timeout.as_secs_f64().to_string());
     let mut world = spawn_child(&exe, &world_args, &run_dir.join("logs").join("world.log"))?;
     let mut agents: Vec<(String, Child)> = Vec::new();
-    let mut next = 0usize;
+    // Each entry lane's queue outside the network, as indices into the
+    // demand in arrival order, as the world queues them; a vehicle leaves
+    // it at its first odometry (the world has inserted it). Only the first
+    // `AGENTS_QUEUED_PER_LANE` of each hold a process.
+    let road = RunRoad::new(&scenario).map_err(|e| format!("road: {e}"))?;
+    let mut queues: Vec<VecDeque<usize>> = Vec::new();
+    let mut lane_of_arrival: Vec<usize> = Vec::with_capacity(demand.len());
+    for (i, a) in demand.iter().enumerate() {
+        let lane = road.entry_lane(a.route_index);
+        if queues.len() <= lane {
+            queues.resize_with(lane + 1, Default::default);
+        }
+        queues[lane].push_back(i);
+        lane_of_arrival.push(lane);
+    }
+    let index_of: BTreeMap<String, usize> = demand
+        .iter()
+        .enumerate()
+        .map(|(i, a)| (a.id.to_string(), i))
+        .collect();
+    let mut spawned = vec![false; demand.len()];
+    let mut spawned_count = 0usize;
+    let (itx, mut irx) = mpsc::unbounded_channel::<String>();
+    let seen = std::sync::Mutex::new(BTreeSet::<String>::new());
+    let _inserted = session
+        .declare_subscriber(keys.odom_all())
+        .callback(move |s| {
+            let id = Keys::last_chunk(s.key_expr().as_str()).to_owned();
+            if let Ok(Message::Odometry(o)) = wire::decode(&s.payload().to_bytes()) {
+                // the release at the end (`done`) of a vehicle still queued
+                // is not an insertion
+                let first = !o.done && seen.lock().is_ok_and(|mut seen| seen.insert(id.clone()));
+                if first {
+                    let _ = itx.send(id);
+                }
+            }
+        })
+        .await
+        .map_err(|e| format!("zenoh: {e}"))?;
     // (vehicle, asked for at, due at): a crash asked for before its
     // vehicle arrives is due when it has (its token is then up, and the
     // world takes its vehicle over as lost)
@@ -394,23 +434,39 @@ pub async fn run(
     let mut crash_causes: BTreeMap<String, String> = BTreeMap::new();
     let mut last_t = 0.0_f64;
     let mut peak = 0usize;
+    // agents started for vehicles still outside the network
+    let agents_queued = |queues: &[VecDeque<usize>], spawned: &[bool]| {
+        queues.iter().flatten().filter(|&&i| spawned[i]).count()
+    };
+    let mut peak_queued = 0usize;
     let mut shutdown = std::pin::pin!(shutdown);
     let spawn_lead_s = agent_ready_lead_s(&manifest) + SPAWN_MARGIN_S;
-    let spawn_due =
-        |t: f64, agents: &mut Vec<(String, Child)>, next: &mut usize| -> Result<(), RunError> {
-            while *next < demand.len() && demand[*next].time_s - spawn_lead_s <= t {
-                let id = demand[*next].id.to_string();
+    // the agents the world will want up, a margin early: the same rule
+    let spawn_due = |t: f64,
+                     queues: &[VecDeque<usize>],
+                     agents: &mut Vec<(String, Child)>,
+                     spawned: &mut [bool],
+                     spawned_count: &mut usize|
+     -> Result<(), RunError> {
+        for q in queues {
+            for (ahead, &i) in q.iter().enumerate().take(AGENTS_QUEUED_PER_LANE) {
+                if spawned[i] || !agent_wanted(demand[i].time_s, ahead, t, spawn_lead_s) {
+                    continue;
+                }
+                let id = demand[i].id.to_string();
                 let mut args = common_args("agent");
                 args.push("--id".into());
                 args.push(id.clone());
                 let child =
                     spawn_child(&exe, &args, &run_dir.join("logs").join(format!("{id}.log")))?;
                 agents.push((id, child));
-                *next += 1;
+                spawned[i] = true;
+                *spawned_count += 1;
             }
-            Ok(())
-        };
-    if let Err(e) = spawn_due(0.0, &mut agents, &mut next) {
+        }
+        Ok(())
+    };
+    if let Err(e) = spawn_due(0.0, &queues, &mut agents, &mut spawned, &mut spawned_count) {
         let _ = world.start_kill();
         let _ = world.wait().await;
         kill_all(&mut agents).await;
@@ -447,17 +503,19 @@ pub async fn run(
             t = trx.recv() => {
                 let Some(t) = t else { continue };
                 last_t = t;
-                progress.update(t, agents.len(), next - agents.len(), &run_dir);
-                if let Err(e) = spawn_due(t, &mut agents, &mut next) {
+                progress.update(t, agents.len(), spawned_count - agents.len(), &run_dir);
+                if let Err(e) = spawn_due(t, &queues, &mut agents, &mut spawned, &mut spawned_count) {
                     failures.push(e);
                     break Err("spawn failed".into());
                 }
-                // crash faults: SIGKILL the named agents when due; never
-                // silently dropped (an agent is spawned before its vehicle
-                // arrives, so one not running when due has exited)
+                // crash faults: SIGKILL the named agents when due, once
+                // spawned (a vehicle queued far back has no process yet);
+                // never silently dropped: one spawned and not running when
+                // due has exited
                 let mut i = 0;
                 while i < crash.len() {
-                    if crash[i].2 > t {
+                    let not_yet = index_of.get(&crash[i].0).is_none_or(|&j| !spawned[j]);
+                    if crash[i].2 > t || not_yet {
                         i += 1;
                         continue;
                     }
@@ -482,6 +540,19 @@ pub async fn run(
                 }
                 reap(t, &mut agents, &mut fault_events, &mut died);
                 peak = peak.max(agents.len() + 1);
+                peak_queued = peak_queued.max(agents_queued(&queues, &spawned));
+            }
+            // a vehicle inserted: its lane's queue moves up, and the world,
+            // which may be waiting for the agent next in line, wants it
+            id = irx.recv() => {
+                let Some(i) = id.and_then(|id| index_of.get(&id).copied()) else { continue };
+                queues[lane_of_arrival[i]].retain(|&j| j != i);
+                if let Err(e) = spawn_due(last_t, &queues, &mut agents, &mut spawned, &mut spawned_count) {
+                    failures.push(e);
+                    break Err("spawn failed".into());
+                }
+                peak = peak.max(agents.len() + 1);
+                peak_queued = peak_queued.max(agents_queued(&queues, &spawned));
             }
             // also while the clock stands (the world waiting for an agent
             // that died before it came up): a death is seen when it happens
@@ -580,6 +651,7 @@ pub async fn run(
             (id.clone(), cause)
         })
         .collect();
+    summary.peak_agents_queued = peak_queued;
     summary.outcome = classify(&Evidence::of(&summary));
     std::fs::write(
         run_dir.join("summary.json"),

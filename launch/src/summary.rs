@@ -97,6 +97,12 @@ pub struct Summary {
     pub peak_queued_outside: usize,
     /// Vehicles still in the network (driven or lost) when the run ended.
     pub in_network_at_end: usize,
+    /// Most vehicles in the network at once (`world.json`).
+    pub peak_in_network: usize,
+    /// Most agent processes up at once for vehicles still queued outside
+    /// the network: at most `AGENTS_QUEUED_PER_LANE` per entry lane, however
+    /// long the queue (set by the launcher).
+    pub peak_agents_queued: usize,
     /// Why each lost vehicle was lost (set by the launcher, which saw its
     /// agent end): `injected crash (SIGKILL) at 20.0 s`, `exited with signal: 9
     /// (SIGKILL)`, ...
@@ -631,6 +637,8 @@ pub fn summarize(
         queued_outside_at_end: world["queued_outside_at_end"].as_u64().unwrap_or(0) as usize,
         peak_queued_outside: world["peak_queued_outside"].as_u64().unwrap_or(0) as usize,
         in_network_at_end: world["in_network_at_end"].as_u64().unwrap_or(0) as usize,
+        peak_in_network: world["peak_in_network"].as_u64().unwrap_or(0) as usize,
+        peak_agents_queued: 0,
         lost_causes: BTreeMap::new(),
         extra,
     })

@@ -349,21 +349,31 @@ fn smoke_with_drain(dir: &std::path::Path, drain_s: f64) -> std::path::PathBuf {
     path
 }
 
+/// Runs `scenario` into `dir/run`, expecting exit 4 (saturated): the run
+/// directory and stdout.
+fn run_saturated(
+    dir: &std::path::Path,
+    scenario: &std::path::Path,
+) -> (std::path::PathBuf, String) {
+    let run_dir = dir.join("run");
+    let stdout = run_exits(
+        &[
+            "run",
+            scenario.to_str().expect("a UTF-8 path"),
+            "--out",
+            run_dir.to_str().expect("a UTF-8 path"),
+        ],
+        4,
+    );
+    (run_dir, stdout)
+}
+
 #[test]
 fn a_drain_too_short_for_the_traffic_is_saturated_and_exits_4() {
     // 3 s of drain: the last arrivals are still on the road when it ends
     let dir = scratch("saturated");
     let scenario = smoke_with_drain(&dir, 3.0);
-    let run_dir = dir.join("run");
-    let stdout = run_exits(
-        &[
-            "run",
-            scenario.to_str().unwrap(),
-            "--out",
-            run_dir.to_str().unwrap(),
-        ],
-        4,
-    );
+    let (run_dir, stdout) = run_saturated(&dir, &scenario);
     assert!(stdout.starts_with("SATURATED"), "{stdout}");
     assert!(!stdout.contains("SAFE and AGREED"), "{stdout}");
     let s = summary(&run_dir);
@@ -376,6 +386,45 @@ fn a_drain_too_short_for_the_traffic_is_saturated_and_exits_4() {
         "every vehicle that did not leave is queued or on the road: {s}"
     );
     assert!(s["last_done_s"].as_f64().unwrap() > 0.0, "{s}");
+    assert!(leftovers(run_dir.to_str().unwrap()).is_empty());
+}
+
+/// Demand far above what the junction serves (1 800 veh/h on each road):
+/// the queue outside the network grows, but only the first
+/// `AGENTS_QUEUED_PER_LANE` (3) of each entry lane hold a process, so the
+/// processes of the run stay bounded by what the network holds.
+#[test]
+fn a_queue_outside_the_network_holds_few_processes_however_long_it_grows() {
+    let dir = scratch("queue-bound");
+    let text = std::fs::read_to_string(repo().join("scenarios/cross-smoke.toml")).unwrap();
+    let changed = text
+        .replace("rate_veh_h = 450.0", "rate_veh_h = 1800.0")
+        .replace("drain_s = 120.0", "drain_s = 10.0");
+    assert!(
+        changed.matches("1800.0").count() == 2,
+        "the smoke scenario changed shape"
+    );
+    let scenario = dir.join("smoke-queue.toml");
+    std::fs::write(&scenario, changed).unwrap();
+    let (run_dir, stdout) = run_saturated(&dir, &scenario);
+    assert!(stdout.starts_with("SATURATED"), "{stdout}");
+    let s = summary(&run_dir);
+    let n = |k: &str| s[k].as_u64().unwrap();
+    assert_eq!(n("violations"), 0, "{s}");
+    assert!(n("peak_queued_outside") >= 15, "no long queue formed: {s}");
+    // two entry lanes, three agents each at most
+    assert!(
+        (1..=6).contains(&n("peak_agents_queued")),
+        "agents of queued vehicles: {s}"
+    );
+    // every process: the launcher, the world, the agents of vehicles in
+    // the network, of the queues' heads, and of a few just out, exiting
+    let bound = n("peak_in_network") + 6 + 2 + 3;
+    assert!(
+        n("peak_processes") <= bound,
+        "{} processes at once, more than {bound}: {s}",
+        n("peak_processes")
+    );
     assert!(leftovers(run_dir.to_str().unwrap()).is_empty());
 }
 

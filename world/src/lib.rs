@@ -37,7 +37,7 @@ use std::time::Duration;
 use etiquette_common::consensus::Member;
 use etiquette_common::dynamics::{step, VehicleState};
 use etiquette_common::keys::{cell_of, Keys};
-use etiquette_common::run::{ClockMode, Manifest, RunRoad};
+use etiquette_common::run::{agent_wanted, ClockMode, Manifest, RunRoad};
 use etiquette_common::scenario::Arrival;
 use etiquette_common::separation::{check_separation, Footprint};
 use etiquette_common::shield::STOP_MARGIN_M;
@@ -253,8 +253,10 @@ pub async fn run(
     let mut index: BTreeMap<VehicleId, usize> = BTreeMap::new();
     // Arrivals not yet inserted, per entry lane (routes that start at the
     // same point share one queue), in time order.
-    let lane_of = |r: usize| road.layout.lane_of(r).unwrap_or(r);
+    let lane_of = |r: usize| road.entry_lane(r);
     let mut queues: Vec<VecDeque<Arrival>> = vec![VecDeque::new(); road.layout.lanes.len()];
+    // when (s) each queued vehicle's agent was first wanted up
+    let mut wanted_since: BTreeMap<VehicleId, f64> = BTreeMap::new();
     for a in &m.demand {
         if let Some(q) = queues.get_mut(lane_of(a.route_index)) {
             q.push_back(a.clone());
@@ -285,8 +287,19 @@ pub async fn run(
         // 0. every agent due soon must be up before the clock moves on
         // (`agent_ready_lead_s`): its subscriptions then hear every beacon
         // its first decisions use.
-        let due_by = t + ready_lead_s;
-        for a in queues.iter().flatten().filter(|a| a.time_s <= due_by) {
+        // Only the first few of each lane's queue hold a process
+        // (`AGENTS_QUEUED_PER_LANE`): the launcher spawns by the same rule.
+        let wanted: Vec<&Arrival> = queues
+            .iter()
+            .flat_map(|q| {
+                q.iter()
+                    .enumerate()
+                    .filter(|&(ahead, a)| agent_wanted(a.time_s, ahead, t, ready_lead_s))
+                    .map(|(_, a)| a)
+            })
+            .collect();
+        for a in wanted {
+            wanted_since.entry(a.id.clone()).or_insert(t);
             let deadline = tokio::time::Instant::now() + cfg.agent_timeout;
             // an agent that came up and died before its vehicle entered
             // does not hold the clock: its vehicle enters lost
@@ -323,7 +336,15 @@ pub async fn run(
                     .map(|v| v.state.s - p.length_m)
                     .fold(f64::INFINITY, f64::min);
                 let need = p.gap_min_m + a.speed_mps * a.speed_mps / (2.0 * p.b_comf_mps2);
-                if clear < need {
+                // its agent must have been wanted up for the ready lead (a
+                // tick's rounding allowed, so that a vehicle with nobody
+                // queued ahead enters at its arrival, its agent up since
+                // the first tick of its lead): it heard what its first
+                // decisions use
+                let ready = wanted_since
+                    .get(&a.id)
+                    .is_some_and(|&w| w <= (t - ready_lead_s + dt).max(0.0) + 1e-9);
+                if clear < need || !ready {
                     break;
                 }
                 let zones = road
@@ -361,6 +382,7 @@ pub async fn run(
                         json!({"id": a.id, "s": 0.0, "v": a.speed_mps, "before_entry": true}),
                     )?;
                 }
+                wanted_since.remove(&a.id);
                 q.pop_front();
             }
         }
@@ -370,6 +392,8 @@ pub async fn run(
             .filter(|a| a.time_s <= t + 1e-9)
             .count();
         report.peak_queued_outside = report.peak_queued_outside.max(queued_now);
+        let in_network = vehicles.iter().filter(|v| v.status != Status::Done).count();
+        report.peak_in_network = report.peak_in_network.max(in_network);
         // 2. odometry, then the clock
         let ahead = ahead(&vehicles, &road, &p);
         let leads: Vec<Option<Lead>> = ahead

@@ -60,6 +60,8 @@ pub struct WorldReport {
     pub peak_queued_outside: usize,
     /// Vehicles still in the network when the run ended (driven or lost).
     pub in_network_at_end: usize,
+    /// Most vehicles in the network at once (inserted, not yet out).
+    pub peak_in_network: usize,
     /// Where the world's wall time per tick went (ms per tick, the mean
     /// over the run), phase by phase: `ready` (waiting for agents due soon
     /// to come up), `prepare` (inbound messages, insertions, range
