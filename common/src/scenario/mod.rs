@@ -553,9 +553,9 @@ fn draw_speed(rng: &mut StdRng, flow: &FlowSpec) -> f64 {
 mod tests {
     use super::*;
 
-    const PAPER: &str = include_str!("../../scenarios/cross-paper.toml");
-    const SATURATED: &str = include_str!("../../scenarios/cross-saturated.toml");
-    const SMOKE: &str = include_str!("../../scenarios/cross-smoke.toml");
+    const PAPER: &str = include_str!("../../../scenarios/cross-paper.toml");
+    const SATURATED: &str = include_str!("../../../scenarios/cross-saturated.toml");
+    const SMOKE: &str = include_str!("../../../scenarios/cross-smoke.toml");
 
     fn paper() -> Scenario {
         Scenario::parse_toml(PAPER, "scenarios/cross-paper.toml").unwrap()
