@@ -38,7 +38,7 @@ use serde::{Deserialize, Serialize};
 use crate::road::{
     cross_intersection, Point, Polyline, RoadError, RoadNetwork, Route, BOX_HALF_M, TOLERANCE_M,
 };
-use crate::templates::{FourWay, LaneDrop, OnRamp, Roundabout, TJunction};
+use crate::templates::{FourWay, Grid, LaneDrop, OnRamp, Roundabout, TJunction};
 
 /// Longest allowed arm of the cross (m).
 pub const ARM_MAX_M: f64 = 1_000.0;
@@ -69,6 +69,8 @@ pub enum NetworkSpec {
     /// A four-way junction with left, through and right movements
     /// ([`FourWay`]).
     FourWay(FourWay),
+    /// A street grid of four-way junctions ([`Grid`]).
+    Grid(Grid),
     /// A single-lane roundabout ([`Roundabout`]).
     Roundabout(Roundabout),
     /// Lanes ending one by one into their neighbours ([`LaneDrop`]).
@@ -100,6 +102,7 @@ impl NetworkSpec {
             }
             Self::TJunction(t) => t.validate(),
             Self::FourWay(t) => t.validate(),
+            Self::Grid(t) => t.validate(),
             Self::Roundabout(t) => t.validate(),
             Self::LaneDrop(t) => t.validate(),
             Self::OnRamp(t) => t.validate(),
@@ -123,6 +126,7 @@ impl NetworkSpec {
             Self::Cross { arm_m } => cross_intersection(*arm_m),
             Self::TJunction(t) => t.build(),
             Self::FourWay(t) => t.build(),
+            Self::Grid(t) => t.build(),
             Self::Roundabout(t) => t.build(),
             Self::LaneDrop(t) => t.build(),
             Self::OnRamp(t) => t.build(),
@@ -139,6 +143,7 @@ impl NetworkSpec {
             Self::Cross { .. } => vec!["southbound".into(), "westbound".into()],
             Self::TJunction(t) => t.route_names(),
             Self::FourWay(t) => t.route_names(),
+            Self::Grid(t) => t.route_names(),
             Self::Roundabout(t) => t.route_names(),
             Self::LaneDrop(t) => t.route_names(),
             Self::OnRamp(t) => t.route_names(),
@@ -152,6 +157,7 @@ impl NetworkSpec {
             Self::Cross { .. } => "cross",
             Self::TJunction(_) => "t-junction",
             Self::FourWay(_) => "four-way",
+            Self::Grid(_) => "grid",
             Self::Roundabout(_) => "roundabout",
             Self::LaneDrop(_) => "lane-drop",
             Self::OnRamp(_) => "on-ramp",

@@ -428,6 +428,60 @@ fn a_queue_outside_the_network_holds_few_processes_however_long_it_grows() {
     assert!(leftovers(run_dir.to_str().unwrap()).is_empty());
 }
 
+/// A street grid (`scenarios/grid-small.toml` cut to 2 × 2 junctions and
+/// 20 s of arrivals): routes that cross and turn at several junctions
+/// run safe, agreed, and every vehicle leaves.
+#[test]
+fn a_street_grid_run_is_safe_and_every_vehicle_leaves() {
+    let dir = scratch("grid");
+    let text = std::fs::read_to_string(repo().join("scenarios/grid-small.toml")).unwrap();
+    let changed = text
+        .replace("rows = 3", "rows = 2")
+        .replace("cols = 3", "cols = 2")
+        .replace("duration_s = 60.0", "duration_s = 20.0");
+    // the 2 x 2 grid has no third street: keep the flows of the first two
+    let mut kept = String::new();
+    for block in changed.split("\n\n") {
+        if block.contains("3-") && block.starts_with("[[flows]]") {
+            continue;
+        }
+        kept.push_str(block);
+        kept.push_str("\n\n");
+    }
+    assert!(
+        kept.matches("[[flows]]").count() == 24,
+        "grid-small changed shape"
+    );
+    let scenario = dir.join("grid-2x2.toml");
+    std::fs::write(&scenario, kept).unwrap();
+    let run_dir = dir.join("run");
+    let stdout = run_exits(
+        &[
+            "run",
+            scenario.to_str().unwrap(),
+            "--out",
+            run_dir.to_str().unwrap(),
+        ],
+        0,
+    );
+    assert!(stdout.starts_with("SAFE and AGREED"), "{stdout}");
+    let s = summary(&run_dir);
+    assert_eq!(s["violations"], 0, "{s}");
+    assert_eq!(s["completed"], s["vehicles"], "{s}");
+    assert!(s["vehicles"].as_u64().unwrap() >= 5, "{s}");
+    // some vehicle turned at its second junction (and left, as all did)
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run_dir.join("manifest.json")).unwrap()).unwrap();
+    assert!(
+        manifest["demand"].as_array().unwrap().iter().any(|a| {
+            let r = a["route"].as_str().unwrap();
+            r.ends_with("-left") || r.ends_with("-right")
+        }),
+        "no turning route in the demand"
+    );
+    assert!(leftovers(run_dir.to_str().unwrap()).is_empty());
+}
+
 #[test]
 fn a_vehicle_that_hears_nobody_leaves_traffic_stuck_and_exits_3() {
     // v0003 is partitioned for the whole run: blind, it never commits, so

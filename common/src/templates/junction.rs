@@ -212,7 +212,7 @@ impl Arm {
 /// The distance (m) from a junction's centre of the stop line of an arm
 /// beside a corner of angle `gamma` (rad) with kerb radius `corner_m`:
 /// where the kerb's arc meets the arm's kerb line, or 3.5 m at least.
-fn corner_stop(gamma: f64, corner_m: f64) -> f64 {
+pub(super) fn corner_stop(gamma: f64, corner_m: f64) -> f64 {
     ((LANE_WIDTH_M + corner_m) / (gamma / 2.0).tan()).max(LANE_WIDTH_M)
 }
 

@@ -12,6 +12,7 @@
 //! | --- | --- | --- |
 //! | `t-junction` | [`TJunction`] | `east-through`, `east-left`, `west-through`, `west-right`, `stem-left`, `stem-right` |
 //! | `four-way` | [`FourWay`] | `<arm>-left`, `<arm>-through`, `<arm>-right` for the arms `north`, `east`, `south`, `west` |
+//! | `grid` | [`Grid`] | `<side><i>-left`, `<side><i>-through`, `<side><i>-right` for the sides `north`, `east`, `south`, `west` and each street `i` entering there |
 //! | `roundabout` | [`Roundabout`] | `arm<i>-to-arm<j>`: for each arm `i`, every other arm `j` in the order of the exits |
 //! | `lane-drop` | [`LaneDrop`] | `lane-1` … `lane-<lanes>` |
 //! | `on-ramp` | [`OnRamp`] | `main-1` … `main-<main_lanes>`, then `ramp-1` … `ramp-<ramp_lanes>` |
@@ -33,6 +34,7 @@ use crate::road::LANE_OFFSET_M;
 
 mod builder;
 mod geometry;
+mod grid;
 mod junction;
 mod lane_drop;
 mod on_ramp;
@@ -40,6 +42,7 @@ mod roundabout;
 mod taper;
 mod validate;
 
+pub use grid::Grid;
 pub use junction::{FourWay, TJunction};
 pub use lane_drop::LaneDrop;
 pub use on_ramp::OnRamp;

@@ -64,7 +64,90 @@ fn variants() -> Vec<(&'static str, NetworkSpec)> {
             }),
         ),
         ("on-ramp", NetworkSpec::OnRamp(OnRamp::default())),
+        ("grid", NetworkSpec::Grid(Grid::default())),
+        (
+            "grid-1x3",
+            NetworkSpec::Grid(Grid {
+                rows: 1,
+                cols: 3,
+                turn_at: 1,
+                ..Grid::default()
+            }),
+        ),
     ]
+}
+
+#[test]
+fn a_grid_route_crosses_its_junctions_and_turns_where_asked() {
+    let g = Grid::default();
+    let (net, routes) = NetworkSpec::Grid(g).build().unwrap();
+    assert_eq!(routes.len(), 48);
+    let route = |n: &str| routes.iter().find(|r| r.name == n).unwrap();
+    // in, then per junction a movement, streets between, and out
+    assert_eq!(route("west2-through").edges.len(), 1 + 4 + 3 + 1);
+    // straight across j2.1, left at j2.2, straight across j1.2, out north
+    let left = route("west2-left");
+    assert_eq!(left.edges.len(), 1 + 3 + 2 + 1);
+    let names: Vec<&str> = left
+        .edges
+        .iter()
+        .map(|&e| net.edge(e).unwrap().name.as_str())
+        .collect();
+    assert_eq!(names[3], "j2.2-west-north", "{names:?}");
+    let end = *left.path.points().last().unwrap();
+    assert!(
+        (end.x - (60.0 + O)).abs() < 1e-9 && (end.y - 40.0).abs() < 1e-9,
+        "{end:?}"
+    );
+    // a left turn and the opposing through movement cross at j2.2
+    let (crossings, _) = kinds(&routes);
+    assert!(crossings > 16 * 4, "{crossings} crossings in 16 junctions");
+}
+
+#[test]
+fn grid_parameters_out_of_range_name_the_field() {
+    for (g, field) in [
+        (
+            Grid {
+                rows: 0,
+                ..Grid::default()
+            },
+            "rows",
+        ),
+        (
+            Grid {
+                cols: 9,
+                ..Grid::default()
+            },
+            "cols",
+        ),
+        (
+            Grid {
+                block_m: 20.0,
+                ..Grid::default()
+            },
+            "block_m",
+        ),
+        (
+            Grid {
+                turn_at: 5,
+                ..Grid::default()
+            },
+            "turn_at",
+        ),
+        (
+            Grid {
+                arm_m: 12.0,
+                ..Grid::default()
+            },
+            "arm_m",
+        ),
+    ] {
+        match g.validate() {
+            Err(RoadError::Parameter { field: f, .. }) => assert_eq!(f, field),
+            other => panic!("{field}: {other:?}"),
+        }
+    }
 }
 
 #[test]
