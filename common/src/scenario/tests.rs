@@ -246,7 +246,9 @@ fn every_shipped_scenario_loads_and_builds() {
         }
         let demand = s.draw_demand(s.seed);
         assert!(!demand.is_empty(), "{stem}");
-        assert!(demand.len() < 200, "{stem}: {} vehicles", demand.len());
+        // a shipped scenario is a run one machine can hold; the largest,
+        // `grid` (the scale scenario), draws about 800
+        assert!(demand.len() < 1000, "{stem}: {} vehicles", demand.len());
         assert!(s.duration_s <= 300.0, "{stem}");
     }
 }
