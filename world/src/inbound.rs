@@ -1,0 +1,94 @@
+//! What the agents send the world: commands and liveliness tokens, and
+//! what they do to the vehicles.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use etiquette_common::VehicleId;
+use serde_json::json;
+use tokio::sync::mpsc;
+
+use crate::record::Record;
+use crate::{Status, Vehicle, WorldReport};
+
+/// Agents' liveliness tokens: those up now, and those that vanished before
+/// their vehicle entered the network (it enters lost, see [`run`]).
+///
+/// [`run`]: crate::run
+#[derive(Debug, Default)]
+pub(crate) struct Tokens {
+    pub(crate) up: BTreeSet<VehicleId>,
+    pub(crate) gone_before_entry: BTreeSet<VehicleId>,
+}
+
+pub(crate) enum Inbound {
+    Command(VehicleId, u64, f64),
+    Rejected(&'static str),
+    Alive(VehicleId, bool),
+}
+
+pub(crate) fn drain(
+    rx: &mut mpsc::UnboundedReceiver<Inbound>,
+    tokens: &mut Tokens,
+    vehicles: &mut [Vehicle],
+    index: &BTreeMap<VehicleId, usize>,
+    report: &mut WorldReport,
+    k: u64,
+    mut rec: Option<&mut Record>,
+) {
+    while let Ok(msg) = rx.try_recv() {
+        apply(msg, tokens, vehicles, index, report, k, rec.as_deref_mut());
+    }
+}
+
+pub(crate) fn apply(
+    msg: Inbound,
+    tokens: &mut Tokens,
+    vehicles: &mut [Vehicle],
+    index: &BTreeMap<VehicleId, usize>,
+    report: &mut WorldReport,
+    k: u64,
+    rec: Option<&mut Record>,
+) {
+    match msg {
+        Inbound::Command(id, ck, u) => {
+            if let Some(v) = index.get(&id).and_then(|&i| vehicles.get_mut(i)) {
+                if v.status == Status::Active && v.cmd.is_none_or(|(old, _)| ck >= old) {
+                    v.cmd = Some((ck, u));
+                }
+            }
+        }
+        Inbound::Rejected(cause) => {
+            *report
+                .rejected_messages
+                .entry(cause.to_owned())
+                .or_default() += 1
+        }
+        Inbound::Alive(id, up) => {
+            if up {
+                tokens.up.insert(id);
+            } else {
+                tokens.up.remove(&id);
+                match index.get(&id).and_then(|&i| vehicles.get_mut(i)) {
+                    None => {
+                        tokens.gone_before_entry.insert(id);
+                    }
+                    Some(v) if v.status == Status::Active => {
+                        v.status = Status::Lost;
+                        report.lost.push(id.to_string());
+                        tracing::warn!(id = %id, "agent lost: braking its vehicle");
+                        if let Some(rec) = rec {
+                            let t = k as f64 * rec.dt;
+                            let _ = rec.event(
+                                k,
+                                t,
+                                "agent_lost",
+                                json!({"id": id, "s": v.state.s, "v": v.state.v}),
+                            );
+                        }
+                    }
+                    Some(_) => {}
+                }
+            }
+        }
+    }
+}
