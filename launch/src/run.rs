@@ -494,6 +494,7 @@ pub async fn run(
             }
         }
     };
+    let mut inserted_open = true;
     let mut reap_timer = tokio::time::interval(std::time::Duration::from_millis(250));
     reap_timer.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut progress = Progress::new(scenario.end_s(), demand.len(), opts.progress);
@@ -544,8 +545,13 @@ pub async fn run(
             }
             // a vehicle inserted: its lane's queue moves up, and the world,
             // which may be waiting for the agent next in line, wants it
-            id = irx.recv() => {
-                let Some(i) = id.and_then(|id| index_of.get(&id).copied()) else { continue };
+            id = irx.recv(), if inserted_open => {
+                let Some(id) = id else {
+                    // the subscriber is gone: nothing more will come
+                    inserted_open = false;
+                    continue;
+                };
+                let Some(&i) = index_of.get(&id) else { continue };
                 queues[lane_of_arrival[i]].retain(|&j| j != i);
                 if let Err(e) = spawn_due(last_t, &queues, &mut agents, &mut spawned, &mut spawned_count) {
                     failures.push(e);
