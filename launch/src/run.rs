@@ -436,7 +436,12 @@ pub async fn run(
     let mut peak = 0usize;
     // agents started for vehicles still outside the network
     let agents_queued = |queues: &[VecDeque<usize>], spawned: &[bool]| {
-        queues.iter().flatten().filter(|&&i| spawned[i]).count()
+        // only a queue's first few are ever spawned
+        queues
+            .iter()
+            .flat_map(|q| q.iter().take(AGENTS_QUEUED_PER_LANE))
+            .filter(|&&i| spawned[i])
+            .count()
     };
     let mut peak_queued = 0usize;
     let mut shutdown = std::pin::pin!(shutdown);

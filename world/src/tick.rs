@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use etiquette_common::dynamics::{step, VehicleState};
 use etiquette_common::keys::{cell_of, Keys};
-use etiquette_common::run::{agent_wanted, ClockMode, RunRoad};
+use etiquette_common::run::{agent_wanted, ClockMode, RunRoad, AGENTS_QUEUED_PER_LANE};
 use etiquette_common::scenario::Arrival;
 use etiquette_common::separation::{check_separation, Footprint};
 use etiquette_common::wire::{self, Beacon, Lead, Message, Odometry, Tick};
@@ -144,6 +144,7 @@ pub async fn run(
             .flat_map(|q| {
                 q.iter()
                     .enumerate()
+                    .take(AGENTS_QUEUED_PER_LANE)
                     .filter(|&(ahead, a)| agent_wanted(a.time_s, ahead, t, ready_lead_s))
                     .map(|(_, a)| a)
             })
