@@ -3,7 +3,7 @@
 //! car-following on the range sensor.
 
 use etiquette_common::run::{RouteZone, RunRoad};
-use etiquette_common::shield::{self, Bound, Seen};
+use etiquette_common::shield::{self, Bound, Leader, Seen};
 use etiquette_common::turns::{in_band, next_line, Binding, Turns, BIND_MARK_M, BIND_TICKS};
 use etiquette_common::wire::Odometry;
 use etiquette_common::{Params, VehicleId};
@@ -82,6 +82,42 @@ impl Shield<'_> {
         })
     }
 
+    /// `kn` as a leader of its file: the nearest stop line ahead of it
+    /// before which it is proven stoppable at the moment `k + lag` — flat
+    /// out since its beacon, or by its turn at its next line — if any.
+    fn leader(&self, kn: &Known, k: u64) -> Option<Leader> {
+        let route = kn.beacon.route as usize;
+        let zones = self.road.zones_on(route);
+        let (s, stamp) = (kn.beacon.s, kn.beacon.k);
+        let next = next_line(zones, s)?;
+        let waiting = stamp >= kn.still_since + BIND_TICKS && in_band(next, s);
+        let mut lines: Vec<&RouteZone> = zones.iter().filter(|z| z.member.line > s).collect();
+        lines.sort_by(|a, b| a.member.line.total_cmp(&b.member.line));
+        lines.into_iter().find_map(|z| {
+            let line = z.member.line;
+            let at_next = (line - next).abs() < 1e-9;
+            let seen = Seen {
+                line_m: line,
+                exit_m: z.member.exit,
+                s,
+                v: kn.beacon.v,
+                ticks: (k + self.lag).saturating_sub(stamp),
+                bound: (waiting && at_next).then(|| Bound {
+                    colour: self.turns.colour(z.zone, z.member.class),
+                    stamp,
+                }),
+                queue: None,
+            };
+            (seen.proven_stoppable(self.p) || seen.proven_by_turn(self.turns, self.p)).then_some(
+                Leader {
+                    route,
+                    entered: kn.beacon.entered_at,
+                    line_m: line,
+                },
+            )
+        })
+    }
+
     /// The command `u` bounded by the shield at every zone in `ahead`:
     /// the vehicle gives up its last chance to stop before a zone's line
     /// only when every vehicle of another class there is proven out or
@@ -103,6 +139,12 @@ impl Shield<'_> {
         let p = self.p;
         let mut holds = Vec::new();
         let mut stale = false;
+        let leaders: Vec<Leader> = known
+            .iter()
+            .filter(|kn| kn.beacon.id != *self.me)
+            .filter_map(|kn| self.leader(kn, k))
+            .collect();
+        let one_file = |a: usize, b: usize| self.road.one_file_until(a, b);
         for z in ahead {
             let others: Vec<(&VehicleId, Seen)> = known
                 .iter()
@@ -113,7 +155,7 @@ impl Shield<'_> {
             // a standoff: someone unproven who is at rest (waiting for
             // this vehicle to become provable) or would be proven from a
             // fresh beacon — staleness, not a crossing
-            let proven = shield::proofs(&seen, self.turns, p);
+            let proven = shield::proofs(&seen, &leaders, one_file, self.turns, p);
             stale |= seen.iter().zip(&proven).any(|(o, &proven)| {
                 !proven
                     && (o.v <= 0.0

@@ -457,6 +457,25 @@ impl RunRoad {
         v
     }
 
+    /// How far (m of route distance from their common start) a vehicle on
+    /// route `a` keeps one file behind vehicles on route `b`: without end on
+    /// one route; for two routes of one entry lane, to the end of the
+    /// stretch they share from their start, the tail past their split
+    /// included, where its range sensor still sees a vehicle on `b` ahead
+    /// ([`RunRoad::gap_ahead`]); `None` for routes of different lanes.
+    /// Within it, the two routes measure route distance alike, and a
+    /// vehicle on `a` never overtakes one on `b` that entered before it.
+    pub fn one_file_until(&self, a: usize, b: usize) -> Option<f64> {
+        if a == b {
+            return Some(f64::INFINITY);
+        }
+        self.layout.split(a, b)?;
+        self.shared(a, b)
+            .iter()
+            .find(|st| st.lo.abs() < 1e-9 && st.offset.abs() < 1e-9)
+            .map(|st| st.hi + st.tail)
+    }
+
     /// The zones on `route` in order of entry (empty for an unknown route).
     pub fn zones_on(&self, route: usize) -> &[RouteZone] {
         self.stops.get(route).map_or(&[], Vec::as_slice)
@@ -707,4 +726,42 @@ fn contacts(
     }
     out.extend(found);
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_routes_of_one_entry_lane_keep_one_file_past_their_lines() {
+        let text = include_str!("../../scenarios/b3d/jnc02.toml");
+        let scenario = Scenario::parse_toml(text, "jnc02").expect("scenario");
+        let road = RunRoad::new(&scenario).expect("road");
+        let lane = |r: usize| road.entry_lane(r);
+        for a in 0..road.layout.routes.len() {
+            assert_eq!(road.one_file_until(a, a), Some(f64::INFINITY));
+            for b in 0..road.layout.routes.len() {
+                let until = road.one_file_until(a, b);
+                if lane(a) != lane(b) {
+                    assert_eq!(until, None, "{a} {b}");
+                    continue;
+                }
+                let until = until.expect("one lane, one file");
+                // the split (at the mouth), then the tail where the two
+                // are still too close to be side by side, which reaches
+                // past the first stop line of each: a vehicle waiting
+                // there is still ahead on the other's range sensor
+                let split = road.layout.split(a, b).map_or(f64::INFINITY, |s| s.shared_m);
+                assert!(until >= split - 1e-9, "{a} {b}: {until} < {split}");
+                let first_line = |r: usize| {
+                    road.zones_on(r).iter().map(|z| z.member.line).fold(f64::INFINITY, f64::min)
+                };
+                assert!(
+                    first_line(b) - scenario.params.length_m < until,
+                    "{a} {b}: {until} vs line {}",
+                    first_line(b)
+                );
+            }
+        }
+    }
 }

@@ -174,17 +174,53 @@ impl Seen {
     }
 }
 
+/// A vehicle proven stoppable before a stop line of its own at the judged
+/// moment (by its beacons, flat out since, or by its turn there): whoever
+/// follows it in one file is stoppable behind it ([`proofs`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Leader {
+    /// Its route.
+    pub route: usize,
+    /// When it entered the network (its place in its entry lane's queue).
+    pub entered: f64,
+    /// The nearest stop line ahead of it (m of route distance) before
+    /// which it is proven stoppable.
+    pub line_m: f64,
+}
+
 /// Which of `others` are proven out or stoppable: by their own beacons
 /// ([`Seen::proven`]), or as followers — behind a vehicle of their own
-/// route that is proven stoppable at the zone (not out). A follower keeps
-/// itself able to stop behind the point where its leader would stop at
-/// `b_max` (car-following on the range sensor), and that point is before
-/// the leader's line, which is the follower's line too (one route): so the
-/// follower is stoppable whenever its leader is. Without this, a queue
-/// behind a vehicle waiting at its line is unprovable from stale beacons
-/// (at rest 5 m back, from a beacon 1.6 s old), and holds the other road
-/// for as long as it stands.
-pub fn proofs(others: &[Seen], turns: &Turns, p: &Params) -> Vec<bool> {
+/// file that is proven stoppable before a line no further on than their
+/// own. A follower keeps itself able to stop behind the point where the
+/// vehicle ahead would stop at `b_max` (car-following on the range
+/// sensor, which sees every vehicle of its file within
+/// [`crate::wire::LEAD_RANGE_M`], far more than any stopping distance), and
+/// that point, down the file, is behind where the leader would stop:
+/// before the leader's line, so before the follower's own. So the follower
+/// is stoppable whenever its leader is. The leaders are two kinds:
+///
+/// - one of `others` on the follower's own route, proven at this zone (its
+///   line is the follower's line);
+/// - one of `leaders`, entered before it on a route that keeps one file
+///   with the follower's (`one_file`,
+///   [`crate::run::RunRoad::one_file_until`]) for as far as the leader's
+///   rear can get, stopped before its line; and with that rear no further
+///   on than the follower's line here. Routes of one file measure route
+///   distance alike, so the two compare as they stand: the follower stops
+///   behind the leader's rear, `gap_min` back. This is what proves a queue
+///   behind a leader that turns elsewhere, or that is of the judging
+///   vehicle's own class here.
+///
+/// Without this, a queue behind a vehicle waiting at its line is
+/// unprovable from stale beacons (at rest 5 m back, from a beacon 1.6 s
+/// old), and holds the other road for as long as it stands.
+pub fn proofs(
+    others: &[Seen],
+    leaders: &[Leader],
+    one_file: impl Fn(usize, usize) -> Option<f64>,
+    turns: &Turns,
+    p: &Params,
+) -> Vec<bool> {
     let own: Vec<bool> = others.iter().map(|o| o.proven(turns, p)).collect();
     others
         .iter()
@@ -196,6 +232,12 @@ pub fn proofs(others: &[Seen], turns: &Turns, p: &Params) -> Vec<bool> {
                         own[j]
                             && !h.out(p)
                             && h.queue.is_some_and(|(r, e)| r == route && e < entered)
+                    }) || leaders.iter().any(|h| {
+                        // its rear, stopped before its line
+                        let rear = h.line_m - p.length_m;
+                        h.entered < entered
+                            && rear <= f.line_m
+                            && one_file(route, h.route).is_some_and(|until| rear < until)
                     })
                 })
         })
@@ -205,7 +247,7 @@ pub fn proofs(others: &[Seen], turns: &Turns, p: &Params) -> Vec<bool> {
 /// Whether a vehicle may become unstoppable, given the vehicles on the
 /// other routes through the zone (see the module documentation).
 pub fn may_commit(others: &[Seen], blind: bool, turns: &Turns, p: &Params) -> bool {
-    !blind && proofs(others, turns, p).into_iter().all(|x| x)
+    !blind && proofs(others, &[], |_, _| None, turns, p).into_iter().all(|x| x)
 }
 
 /// The largest acceleration `≤ u` that leaves a vehicle `x` m before the
@@ -381,18 +423,69 @@ mod tests {
             ..j
         };
         assert!(!follower.proven(&turns, &p));
-        assert_eq!(proofs(&[j, follower], &turns, &p), vec![true, true]);
+        assert_eq!(proofs(&[j, follower], &[], |_, _| None, &turns, &p), vec![true, true]);
         let elsewhere = Seen {
             queue: Some((1, 5.0)),
             ..follower
         };
-        assert_eq!(proofs(&[j, elsewhere], &turns, &p), vec![true, false]);
+        assert_eq!(proofs(&[j, elsewhere], &[], |_, _| None, &turns, &p), vec![true, false]);
         let ahead = Seen {
             queue: Some((0, 1.0)),
             ..follower
         };
-        assert_eq!(proofs(&[j, ahead], &turns, &p), vec![true, false]);
-        assert_eq!(proofs(&[later, follower], &turns, &p), vec![false, false]);
+        assert_eq!(proofs(&[j, ahead], &[], |_, _| None, &turns, &p), vec![true, false]);
+        assert_eq!(proofs(&[later, follower], &[], |_, _| None, &turns, &p), vec![false, false]);
+    }
+
+    #[test]
+    fn a_queue_behind_a_leader_bound_for_elsewhere_is_proven_behind_it() {
+        let p = Params::default();
+        let turns = Turns::with_colours(2);
+        // at rest 7 m before its line on route 1, heard 3 s late: nobody
+        // can prove it flat out
+        let follower = Seen {
+            line_m: 33.0,
+            exit_m: 40.0,
+            s: 26.0,
+            v: 0.0,
+            ticks: 30,
+            bound: None,
+            queue: Some((1, 5.0)),
+        };
+        assert!(!follower.proven(&turns, &p));
+        // ahead of it in its entry lane, a vehicle on route 0 (which does
+        // not pass this zone) proven stoppable before its own line, 0.7 m
+        // further on than the follower's; the lane is one file to 34 m
+        let leader = Leader {
+            route: 0,
+            entered: 3.0,
+            line_m: 33.7,
+        };
+        let lane = |a: usize, b: usize| (a != b && a < 2 && b < 2).then_some(34.0);
+        assert_eq!(proofs(&[follower], &[leader], lane, &turns, &p), vec![true]);
+        // not if it entered after the follower: it is behind, not ahead
+        let behind = Leader {
+            entered: 6.0,
+            ..leader
+        };
+        assert_eq!(proofs(&[follower], &[behind], lane, &turns, &p), vec![false]);
+        // not from another lane
+        assert_eq!(
+            proofs(&[follower], &[leader], |_, _| None, &turns, &p),
+            vec![false]
+        );
+        // not where the leader's rear, stopped at its line, may be past
+        // where the two are one file (the follower no longer follows it)
+        let parted = |a: usize, b: usize| lane(a, b).map(|_| 28.0);
+        assert_eq!(proofs(&[follower], &[leader], parted, &turns, &p), vec![false]);
+        // not when the leader may stop so far on that the follower behind
+        // it could still pass its own line
+        let far = Leader {
+            line_m: 33.0 + p.length_m + 0.1,
+            ..leader
+        };
+        let long = |a: usize, b: usize| lane(a, b).map(|_| 60.0);
+        assert_eq!(proofs(&[follower], &[far], long, &turns, &p), vec![false]);
     }
 
     proptest! {
