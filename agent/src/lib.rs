@@ -85,6 +85,10 @@ pub struct AgentConfig {
     pub id: VehicleId,
     /// The run directory (the audit goes to `agents/<id>.jsonl`).
     pub run_dir: PathBuf,
+    /// Its driver's private slack ξ, which no other agent knows: for every
+    /// other vehicle it assumes the population's mean
+    /// ([`etiquette_common::scenario::Drivers::mean_xi`]).
+    pub xi: f64,
 }
 
 /// Why an agent stopped early.
@@ -183,6 +187,19 @@ const CRAWL_MPS: f64 = 0.5;
 /// ([`etiquette_common::turns`]).
 const STALE_TICKS: u64 = 5;
 
+/// Seconds at rest after which a driver gives up its private slack and
+/// decides with the population's mean ξ, as every other agent already
+/// assumes for it. Two defensive drivers who each think the other goes
+/// first would otherwise both wait at their lines until the max-wait rule
+/// (120 s); two aggressive ones are kept apart by the shield but wait the
+/// same. Each agent knows its own time at rest exactly, and the others
+/// need not know it: they never used its private ξ.
+const PRIVATE_XI_AT_REST_S: f64 = 3.0;
+
+/// Below this speed (m/s) a vehicle counts as at rest for
+/// [`PRIVATE_XI_AT_REST_S`]: a vehicle waiting on a plan creeps at µm/s.
+const AT_REST_MPS: f64 = 0.05;
+
 /// How hard (m/s²) a vehicle creeps up to its binding mark.
 const CREEP_ACCEL: f64 = 0.5;
 
@@ -214,6 +231,8 @@ pub async fn run(
         .clone();
     let p: Params = m.scenario.params;
     let sensing = m.scenario.sensing;
+    let drivers = &m.scenario.drivers;
+    let others_xi = drivers.mean_xi(p.xi);
     let my_zones: Vec<RouteZone> = road.zones_on(route).to_vec();
     // The speed it cruises at when nothing holds it back: its arrival
     // speed, at least the crossing speed.
@@ -301,6 +320,8 @@ pub async fn run(
     let mut binding = Binding::default();
     // consecutive ticks on which the shield found a standoff of staleness
     let mut stale_for: u64 = 0;
+    // consecutive ticks at rest
+    let mut at_rest_ticks: u64 = 0;
     let guard = guard::Shield {
         me: &me,
         road: &road,
@@ -341,6 +362,16 @@ pub async fn run(
             }
             (sn.known(k), sn.blind(k, BLIND_TICKS))
         };
+        let t0 = (k - 1) as f64 * dt;
+        at_rest_ticks = if odom.v < AT_REST_MPS { at_rest_ticks + 1 } else { 0 };
+        let own_xi = if at_rest_ticks as f64 * dt >= PRIVATE_XI_AT_REST_S {
+            others_xi
+        } else {
+            cfg.xi
+        };
+        // the slack it gives each: its own private ξ, the population's mean
+        // for the others, and the impatience all compute alike
+        let slack = |xi: f64, entered_at: f64| drivers.slack(xi, entered_at, t0);
         let snapshot: Vec<Observed> = known
             .iter()
             .filter(|kn| kn.age <= CONSENSUS_MAX_AGE)
@@ -352,6 +383,7 @@ pub async fn run(
                 v: kn.beacon.v,
                 entered_at: kn.beacon.entered_at,
                 hazard: kn.beacon.hazard,
+                xi: slack(others_xi, kn.beacon.entered_at),
             })
             .chain(own_last.iter().filter(|b| b.k + 1 == k).map(|b| Observed {
                 id: b.id.clone(),
@@ -360,6 +392,7 @@ pub async fn run(
                 v: b.v,
                 entered_at: b.entered_at,
                 hazard: false,
+                xi: slack(own_xi, b.entered_at),
             }))
             .collect();
         let have_self = own_last.as_ref().is_some_and(|b| b.k + 1 == k);
@@ -398,7 +431,6 @@ pub async fn run(
             }
             None => &[],
         };
-        let t0 = (k - 1) as f64 * dt;
         // The decision at a zone, from this tick's snapshot; the runner-up
         // is for the audit alone (it never decides), computed below only
         // for the lines written.
@@ -508,6 +540,10 @@ pub async fn run(
                         "cost": d.cost, "runner_up_cost": runner_up_cost,
                         "me_committed": d.me_committed, "overdue": d.overdue, "commit": first_commit,
                         "t_in": d.plan.t_in + t0, "t_out": d.plan.t_out + t0,
+                        // the slack it gave each coupled vehicle
+                        "slack": d.coupled.iter().map(|id| {
+                            snapshot.iter().find(|o| &o.id == id).map_or(0.0, |o| o.xi)
+                        }).collect::<Vec<f64>>(),
                     })
                 )?;
                 if first_commit {

@@ -78,6 +78,10 @@ pub struct Observed {
     pub entered_at: f64,
     /// Its hazard lights are on: it is disabled.
     pub hazard: bool,
+    /// The slack ξ the deciding agent gives it: its own ξ for itself, the
+    /// population's mean for every other, plus the impatience everyone
+    /// computes alike ([`crate::scenario::Drivers::slack`]).
+    pub xi: f64,
 }
 
 /// A conflict zone: one place where two or more routes cross or join, as
@@ -335,7 +339,7 @@ pub fn decide_at(
                         lane: files.binary_search(&file).unwrap_or(0),
                         distance_m: to_entry + half,
                         speed_mps: o.v.clamp(0.0, params.v_max_mps),
-                        xi: params.xi,
+                        xi: o.xi,
                     },
                     m.entry - m.line,
                 )
@@ -522,6 +526,7 @@ mod tests {
             v,
             entered_at: 0.0,
             hazard: false,
+            xi: 0.0,
         }
     }
 
@@ -718,6 +723,7 @@ mod tests {
                         v: f64::from(v) * 1.5,
                         entered_at: t - waited,
                         hazard: false,
+                        xi: 0.0,
                     });
                 }
                 for point in &road.points {

@@ -13,7 +13,7 @@ use etiquette_common::solver::Method;
 use etiquette_common::VehicleId;
 
 use crate::bus::{self, BusMode};
-use crate::run::{run, FaultOverrides, RunOptions};
+use crate::run::{run, DriverOverrides, FaultOverrides, RunOptions};
 use crate::solve::{solve_file, SolveOptions};
 use crate::sweep::{parse_seeds, sweep, SweepOptions};
 
@@ -78,6 +78,8 @@ enum Command {
         out: Option<PathBuf>,
         #[command(flatten)]
         faults: Box<FaultArgs>,
+        #[command(flatten)]
+        drivers: DriverArgs,
         /// Wall-clock seconds to wait for an agent: for its command before declaring
         /// it unresponsive; for its liveliness token before its vehicle enters lost.
         #[arg(long, default_value_t = 10.0, value_parser = parse_timeout)]
@@ -125,6 +127,8 @@ enum Command {
         /// Probability that a beacon is delivered twice, in every cell.
         #[arg(long, value_name = "P", value_parser = parse_probability)]
         duplicate: Option<f64>,
+        #[command(flatten)]
+        drivers: DriverArgs,
     },
     /// Run a zenoh router: the one a run's processes reach across hosts,
     /// each host's router linked to the others (`--connect`). Multicast
@@ -169,7 +173,40 @@ enum Command {
         connect: Vec<String>,
         #[arg(long)]
         id: String,
+        /// Its driver's private slack ξ (default: the population's mean).
+        #[arg(long, allow_hyphen_values = true, value_parser = parse_finite)]
+        xi: Option<f64>,
     },
+}
+
+/// Driver flags of `run` and `sweep` (every cell); each overrides the
+/// scenario's `[drivers]`.
+#[derive(clap::Args, Debug, Clone, Copy, Default)]
+struct DriverArgs {
+    /// Spread (sd) of the drivers' private slack ξ around the population
+    /// mean: `drivers.xi_sd`.
+    #[arg(long, value_name = "SD", value_parser = parse_finite)]
+    xi_sd: Option<f64>,
+    /// How fast (per s in the network) every driver's slack grows:
+    /// `drivers.impatience_per_s`.
+    #[arg(long, value_name = "PER_S", value_parser = parse_finite)]
+    impatience: Option<f64>,
+}
+
+impl DriverArgs {
+    fn overrides(self) -> DriverOverrides {
+        DriverOverrides {
+            xi_sd: self.xi_sd,
+            impatience_per_s: self.impatience,
+        }
+    }
+}
+
+fn parse_finite(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() => Ok(x),
+        _ => Err(format!("{s:?}: allowed a finite number")),
+    }
 }
 
 /// Fault flags of `run` (and `sweep`); each overrides the scenario's
@@ -447,6 +484,7 @@ pub fn main_entry() -> ExitCode {
             connect,
             out,
             faults,
+            drivers,
             agent_timeout_s,
             mcap,
         } => {
@@ -468,6 +506,7 @@ pub fn main_entry() -> ExitCode {
                 faults: faults.overrides(),
                 agent_timeout: Duration::from_secs_f64(agent_timeout_s),
                 progress: true,
+                drivers: drivers.overrides(),
             };
             let rt = match runtime(2) {
                 Ok(rt) => rt,
@@ -540,6 +579,7 @@ pub fn main_entry() -> ExitCode {
             jitter,
             reorder,
             duplicate,
+            drivers,
         } => {
             init_tracing_quiet();
             let name = scenario
@@ -564,6 +604,7 @@ pub fn main_entry() -> ExitCode {
                     ..FaultOverrides::default()
                 },
                 agent_timeout: Duration::from_secs_f64(agent_timeout_s),
+                drivers: drivers.overrides(),
             };
             let rt = match runtime(2) {
                 Ok(rt) => rt,
@@ -626,6 +667,7 @@ pub fn main_entry() -> ExitCode {
             run_dir,
             connect,
             id,
+            xi,
         } => {
             init_tracing();
             let manifest = match read_manifest(&run_dir) {
@@ -638,10 +680,17 @@ pub fn main_entry() -> ExitCode {
             };
             let result = rt.block_on(async move {
                 let session = bus::open(&BusMode::Client(connect)).await?;
+                let xi = xi.unwrap_or_else(|| {
+                    manifest
+                        .scenario
+                        .drivers
+                        .mean_xi(manifest.scenario.params.xi)
+                });
                 let cfg = etiquette_agent::AgentConfig {
                     manifest,
                     id: VehicleId::new(id),
                     run_dir,
+                    xi,
                 };
                 let r = etiquette_agent::run(cfg, session.clone(), ctrl_c())
                     .await

@@ -29,7 +29,7 @@ use etiquette_common::keys::{valid_run_prefix, Keys};
 use etiquette_common::run::{
     agent_ready_lead_s, agent_wanted, ClockMode, Manifest, RunRoad, AGENTS_QUEUED_PER_LANE,
 };
-use etiquette_common::scenario::Scenario;
+use etiquette_common::scenario::{Drivers, Scenario};
 use etiquette_common::wire::{self, Message};
 use tokio::process::{Child, Command};
 use tokio::sync::mpsc;
@@ -65,6 +65,29 @@ pub struct RunOptions {
     pub agent_timeout: Duration,
     /// Show the run's progress on stderr (off inside a sweep).
     pub progress: bool,
+    /// Drivers that override the scenario's `[drivers]`.
+    pub drivers: DriverOverrides,
+}
+
+/// `[drivers]` fields given on the command line: each one set replaces the
+/// scenario's value.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct DriverOverrides {
+    /// `drivers.xi_sd`.
+    pub xi_sd: Option<f64>,
+    /// `drivers.impatience_per_s`.
+    pub impatience_per_s: Option<f64>,
+}
+
+impl DriverOverrides {
+    /// The scenario's drivers with these overrides.
+    pub fn apply(&self, d: &Drivers) -> Drivers {
+        Drivers {
+            xi_sd: self.xi_sd.unwrap_or(d.xi_sd),
+            impatience_per_s: self.impatience_per_s.unwrap_or(d.impatience_per_s),
+            classes: d.classes.clone(),
+        }
+    }
 }
 
 /// Faults given on the command line: each one set replaces the scenario's
@@ -263,8 +286,16 @@ pub async fn run(
             .validate_lockstep()
             .map_err(|e| format!("{origin}: {e}"))?;
     }
+    scenario.drivers = opts.drivers.apply(&scenario.drivers);
+    scenario
+        .drivers
+        .validate(scenario.params.xi)
+        .map_err(|e| format!("{origin}: {} = {}: allowed {}", e.field, e.value, e.allowed))?;
     let seed = opts.seed.unwrap_or(scenario.seed);
     let demand = scenario.draw_demand(seed);
+    // every driver's private ξ: the record keeps it (`drivers.json`), each
+    // agent gets its own alone, and none is in the manifest
+    let drivers = scenario.drivers.draw(seed, &demand, scenario.params.xi);
     for (i, c) in scenario.faults.crash.iter().enumerate() {
         if !demand.iter().any(|a| a.id == c.vehicle) {
             return Err(format!(
@@ -307,6 +338,17 @@ pub async fn run(
         prefix: prefix.clone(),
         version: env!("CARGO_PKG_VERSION").to_owned(),
     };
+    let drivers_path = run_dir.join("drivers.json");
+    std::fs::write(
+        &drivers_path,
+        serde_json::to_vec_pretty(&serde_json::json!({
+            "mean_xi": scenario.drivers.mean_xi(scenario.params.xi),
+            "impatience_per_s": scenario.drivers.impatience_per_s,
+            "drivers": drivers,
+        }))
+        .map_err(|e| e.to_string())?,
+    )
+    .map_err(|e| format!("cannot write {}: {e}", drivers_path.display()))?;
     let manifest_path = run_dir.join("manifest.json");
     std::fs::write(
         &manifest_path,
@@ -462,6 +504,8 @@ pub async fn run(
                 let mut args = common_args("agent");
                 args.push("--id".into());
                 args.push(id.clone());
+                args.push("--xi".into());
+                args.push(drivers[i].xi.to_string());
                 let child =
                     spawn_child(&exe, &args, &run_dir.join("logs").join(format!("{id}.log")))?;
                 agents.push((id, child));

@@ -51,6 +51,8 @@ pub struct Summary {
     pub p95_delay_s: f64,
     /// Largest delay (s).
     pub max_delay_s: f64,
+    /// The delays per route and per driver class.
+    pub delay_groups: Vec<DelayGroup>,
     /// Mean run length of consecutive same-approach crossings (same class:
     /// same file into the point), over all conflict zones.
     pub mean_batch_length: f64,
@@ -375,6 +377,41 @@ fn decision_times(counts: &AgentCounts) -> Vec<(String, Value)> {
     out
 }
 
+/// The delays of one group of the vehicles that left: those of one route,
+/// or of one driver class.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DelayGroup {
+    /// `route` or `drivers`.
+    pub by: String,
+    /// The route's name, or the driver class's (`normal` for a normal ξ).
+    pub name: String,
+    /// Vehicles of the group that left.
+    pub vehicles: usize,
+    /// Their mean delay (s).
+    pub mean_delay_s: f64,
+    /// Its 95th percentile (s).
+    pub p95_delay_s: f64,
+    /// The largest (s).
+    pub max_delay_s: f64,
+}
+
+fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        0.0
+    } else {
+        v.iter().sum::<f64>() / v.len() as f64
+    }
+}
+
+/// The 95th percentile of sorted `v` (nearest rank; 0 when empty).
+fn p95_of(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        0.0
+    } else {
+        v[((v.len() as f64 * 0.95).ceil() as usize).clamp(1, v.len()) - 1]
+    }
+}
+
 /// Merges the world's report, its events and the agents' audits.
 pub fn summarize(
     run_dir: &Path,
@@ -411,23 +448,41 @@ pub fn summarize(
             _ => {}
         }
     }
-    let mut delays: Vec<f64> = route_delays(m, &road, &done)
-        .into_iter()
-        .map(|(_, d)| d)
-        .collect();
+    let per_vehicle = route_delays(m, &road, &done);
+    let mut delays: Vec<f64> = per_vehicle.iter().map(|&(_, d)| d).collect();
     delays.sort_by(f64::total_cmp);
-    let mean = |v: &[f64]| {
-        if v.is_empty() {
-            0.0
-        } else {
-            v.iter().sum::<f64>() / v.len() as f64
+    let p95 = p95_of(&delays);
+    // the same per route, and per driver class (the record's
+    // `drivers.json`, absent from runs older than it)
+    let classes: BTreeMap<String, String> = std::fs::read(run_dir.join("drivers.json"))
+        .ok()
+        .and_then(|b| serde_json::from_slice::<Value>(&b).ok())
+        .and_then(|v| v["drivers"].as_array().cloned())
+        .unwrap_or_default()
+        .iter()
+        .map(|d| (str_of(d, "id"), str_of(d, "class")))
+        .collect();
+    let mut groups: BTreeMap<(&str, String), Vec<f64>> = BTreeMap::new();
+    for (a, d) in &per_vehicle {
+        groups.entry(("route", a.route.clone())).or_default().push(*d);
+        if let Some(c) = classes.get(a.id.as_str()) {
+            groups.entry(("drivers", c.clone())).or_default().push(*d);
         }
-    };
-    let p95 = if delays.is_empty() {
-        0.0
-    } else {
-        delays[((delays.len() as f64 * 0.95).ceil() as usize).clamp(1, delays.len()) - 1]
-    };
+    }
+    let delay_groups: Vec<DelayGroup> = groups
+        .into_iter()
+        .map(|((by, name), mut v)| {
+            v.sort_by(f64::total_cmp);
+            DelayGroup {
+                by: by.to_owned(),
+                name,
+                vehicles: v.len(),
+                mean_delay_s: mean(&v),
+                p95_delay_s: p95_of(&v),
+                max_delay_s: v.last().copied().unwrap_or(0.0),
+            }
+        })
+        .collect();
     // Batches: runs of consecutive same-class crossings at each point.
     let class_of = |pt: u64, route: u64| {
         road.points
@@ -606,6 +661,7 @@ pub fn summarize(
         mean_delay_s: mean(&delays),
         p95_delay_s: p95,
         max_delay_s: delays.last().copied().unwrap_or(0.0),
+        delay_groups,
         mean_batch_length: if runs > 0 {
             crossings as f64 / runs as f64
         } else {

@@ -25,7 +25,7 @@ use tokio::sync::watch;
 use etiquette_common::scenario::Scenario;
 
 use crate::outcome::Outcome;
-use crate::run::{run, FaultOverrides, RunOptions};
+use crate::run::{run, DriverOverrides, FaultOverrides, RunOptions};
 use crate::summary::Summary;
 
 /// What to sweep.
@@ -49,6 +49,8 @@ pub struct SweepOptions {
     pub faults: FaultOverrides,
     /// Per-agent timeout of each run.
     pub agent_timeout: std::time::Duration,
+    /// Drivers, in every cell.
+    pub drivers: DriverOverrides,
 }
 
 /// One finished cell.
@@ -226,6 +228,7 @@ pub async fn sweep(
                     faults,
                     agent_timeout: opts.agent_timeout,
                     progress: false,
+                    drivers: opts.drivers,
                 };
                 let mut rx = stop_rx.clone();
                 let stopped = async move {
@@ -539,6 +542,7 @@ mod tests {
                 ..FaultOverrides::default()
             },
             agent_timeout: std::time::Duration::from_secs(10),
+            drivers: DriverOverrides::default(),
         }
     }
 

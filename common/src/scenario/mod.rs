@@ -29,6 +29,15 @@
 //!
 //! [params]               # optional overrides of `Params` fields, by name
 //! headway_s = 1.5
+//!
+//! [drivers]              # optional; see `Drivers` (the paper by default)
+//! xi_sd = 0.5            # private ξ ~ N(params.xi, xi_sd); [0, 100]
+//! impatience_per_s = 0.0 # slack grows with time in the network; [0, 10]
+//! # or, instead of xi_sd, named classes whose shares sum to 1:
+//! # [[drivers.classes]]
+//! # name = "aggressive"
+//! # share = 0.2
+//! # xi = 1.0
 //! ```
 //!
 //! `speed_mean_mps` must lie in `[speed_min_mps, speed_max_mps]`. Every table
@@ -56,10 +65,12 @@ pub use crate::network::{NetworkSpec, ARM_MAX_M};
 use crate::{Params, VehicleId};
 
 mod demand;
+mod drivers;
 mod error;
 mod validate;
 
 pub use demand::flow_seed;
+pub use drivers::{Driver, DriverClass, Drivers, DriversError};
 pub use error::ScenarioError;
 
 /// Longest allowed scenario name (characters).
@@ -106,6 +117,10 @@ pub struct Scenario {
     /// Faults injected into the run (none by default).
     #[serde(default)]
     pub faults: crate::faults::Faults,
+    /// Who drives: private slack ξ and impatience (all alike and patient,
+    /// the paper, by default).
+    #[serde(default, skip_serializing_if = "Drivers::is_paper")]
+    pub drivers: Drivers,
 }
 
 fn default_drain_s() -> f64 {

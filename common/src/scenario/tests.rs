@@ -479,3 +479,124 @@ fn flow_seeds_differ() {
     // SplitMix64's published first output for seed 0.
     assert_eq!(flow_seed(0, 0), 0xE220_A839_7B1D_CDAF);
 }
+
+const MIXED: &str = include_str!("../../../scenarios/cross-mixed.toml");
+
+#[test]
+fn drivers_parse_and_the_paper_has_none() {
+    assert!(paper().drivers.is_paper());
+    let m = Scenario::parse_toml(MIXED, "scenarios/cross-mixed.toml").unwrap();
+    let names: Vec<&str> = m.drivers.classes.iter().map(|c| c.name.as_str()).collect();
+    assert_eq!(names, ["defensive", "normal", "aggressive"]);
+    assert_eq!(m.drivers.impatience_per_s, 0.02);
+    assert_eq!(m.drivers.mean_xi(m.params.xi), 0.0);
+    // a scenario of the paper's serializes without the section
+    let text = serde_json::to_string(&paper()).unwrap();
+    assert!(!text.contains("drivers"), "{text}");
+}
+
+#[test]
+fn drivers_errors_name_the_field() {
+    let with = |extra: &str| format!("{PAPER}\n{extra}");
+    let cases = [
+        ("[drivers]\nxi_sd = -1.0", "drivers.xi_sd"),
+        ("[drivers]\nimpatience_per_s = 11.0", "drivers.impatience_per_s"),
+        (
+            "[drivers]\nxi_sd = 0.5\n[[drivers.classes]]\nname = \"a\"\nshare = 1.0\nxi = 0.0",
+            "drivers.xi_sd",
+        ),
+        (
+            "[[drivers.classes]]\nname = \"Bad Name\"\nshare = 1.0\nxi = 0.0",
+            "drivers.classes[0].name",
+        ),
+        (
+            "[[drivers.classes]]\nname = \"a\"\nshare = 0.5\nxi = 0.0\n[[drivers.classes]]\nname = \"a\"\nshare = 0.5\nxi = 1.0",
+            "drivers.classes[1].name",
+        ),
+        (
+            "[[drivers.classes]]\nname = \"a\"\nshare = 0.0\nxi = 0.0",
+            "drivers.classes[0].share",
+        ),
+        (
+            "[[drivers.classes]]\nname = \"a\"\nshare = 1.0\nxi = 1000.0",
+            "drivers.classes[0].xi",
+        ),
+        (
+            "[[drivers.classes]]\nname = \"a\"\nshare = 0.5\nxi = 0.0",
+            "drivers.classes",
+        ),
+    ];
+    for (extra, field) in cases {
+        let (f, _, allowed) = field_error(&with(extra));
+        assert_eq!(f, field, "{extra}: {allowed}");
+    }
+    // classes fix the mean: params.xi must stay at 0
+    let (f, _, _) = field_error(&with(
+        "[params]\nxi = 0.5\n[[drivers.classes]]\nname = \"a\"\nshare = 1.0\nxi = 0.0",
+    ));
+    assert_eq!(f, "params.xi");
+    // an unknown field is a parse error naming it
+    match Scenario::parse_toml(&with("[drivers]\nxi_mean = 1.0"), "x.toml") {
+        Err(ScenarioError::Parse { message, .. }) => assert!(message.contains("xi_mean"), "{message}"),
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn drivers_are_drawn_from_the_seed_and_leave_the_demand_alone() {
+    let m = Scenario::parse_toml(MIXED, "x").unwrap();
+    let demand = m.draw_demand(3);
+    // the demand is that of the same flows without drivers
+    assert_eq!(demand, paper().draw_demand(3));
+    let a = m.drivers.draw(3, &demand, 0.0);
+    assert_eq!(a, m.drivers.draw(3, &demand, 0.0), "reproducible");
+    assert_ne!(a, m.drivers.draw(4, &demand, 0.0), "seeded");
+    assert_eq!(a.len(), demand.len());
+    for (d, v) in a.iter().zip(&demand) {
+        assert_eq!(d.id, v.id);
+        let class = m.drivers.classes.iter().find(|c| c.name == d.class).unwrap();
+        assert_eq!(d.xi, class.xi);
+    }
+    // shares, roughly, over many vehicles
+    let many: Vec<Arrival> = (0..4000)
+        .map(|i| Arrival {
+            id: VehicleId(format!("v{i}")),
+            route: String::new(),
+            route_index: 0,
+            time_s: 0.0,
+            speed_mps: 3.0,
+        })
+        .collect();
+    let drawn = m.drivers.draw(1, &many, 0.0);
+    let share = |name: &str| drawn.iter().filter(|d| d.class == name).count() as f64 / 4000.0;
+    assert!((share("defensive") - 0.25).abs() < 0.03, "{}", share("defensive"));
+    assert!((share("normal") - 0.5).abs() < 0.03, "{}", share("normal"));
+    // a normal spread around params.xi
+    let normal = Drivers {
+        xi_sd: 0.5,
+        ..Drivers::default()
+    };
+    let xs: Vec<f64> = normal.draw(1, &many, 1.0).iter().map(|d| d.xi).collect();
+    let mean = xs.iter().sum::<f64>() / xs.len() as f64;
+    let sd = (xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / xs.len() as f64).sqrt();
+    assert!((mean - 1.0).abs() < 0.05 && (sd - 0.5).abs() < 0.05, "{mean} {sd}");
+    // and alike drivers are the paper's
+    assert!(Drivers::default().draw(1, &many, 0.0).iter().all(|d| d.xi == 0.0));
+}
+
+#[test]
+fn impatience_is_the_time_in_the_network_and_nothing_private() {
+    let d = Drivers {
+        impatience_per_s: 0.05,
+        ..Drivers::default()
+    };
+    // two agents, assuming 0 and knowing 0.7, differ by the private part
+    // alone, at every time
+    for t in [0.0, 10.0, 95.5] {
+        let theirs = d.slack(0.0, 3.0, t);
+        let own = d.slack(0.7, 3.0, t);
+        assert!((own - theirs - 0.7).abs() < 1e-12);
+        assert!((theirs - 0.05 * (t - 3.0_f64).max(0.0)).abs() < 1e-12);
+    }
+    assert_eq!(Drivers::default().slack(0.3, 0.0, 100.0), 0.3);
+}

@@ -99,6 +99,10 @@ impl Scenario {
             .validate()
             .map_err(|e| field(e.field, e.value, e.allowed.to_owned()))?;
 
+        self.drivers
+            .validate(self.params.xi)
+            .map_err(|e| field(e.field, e.value, e.allowed))?;
+
         let s = &self.sensing;
         number(
             "sensing.cell_m".into(),
