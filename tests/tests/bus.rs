@@ -1,6 +1,6 @@
 //! A listener on the whole key space for a whole run: it sees only the key
-//! families of DESIGN.md's table, and every payload decodes as the message
-//! its family carries. The run uses the test's own router (`--connect`), so
+//! families of DESIGN.md's table, every payload decodes as the message
+//! its family carries, and no driver's private ξ travels. The run uses the test's own router (`--connect`), so
 //! the listener is up before the first message and hears nothing else.
 
 use std::collections::BTreeMap;
@@ -48,11 +48,27 @@ async fn only_state_travels_on_the_bus() {
         .unwrap();
     let dir = std::env::temp_dir().join(format!("etiquette-test-bus-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
     let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    // The smoke run with two classes of drivers whose private ξ are
+    // values no state has (and too small to change any decision: below
+    // the solver's cost quantum): neither may travel, in any encoding.
+    let private = [3.141_592_653e-7_f64, -2.718_281_828e-7_f64];
+    let smoke = std::fs::read_to_string(repo.join("scenarios/cross-smoke.toml")).unwrap();
+    let scenario = dir.join("smoke-drivers.toml");
+    std::fs::write(
+        &scenario,
+        format!(
+            "{smoke}\n[[drivers.classes]]\nname = \"a\"\nshare = 0.5\nxi = {:e}\n\n\
+             [[drivers.classes]]\nname = \"b\"\nshare = 0.5\nxi = {:e}\n",
+            private[0], private[1]
+        ),
+    )
+    .unwrap();
     let child = tokio::process::Command::new(BIN)
         .args([
             "run",
-            "scenarios/cross-smoke.toml",
+            scenario.to_str().unwrap(),
             "--connect",
             &endpoint,
             "--out",
@@ -80,7 +96,26 @@ async fn only_state_travels_on_the_bus() {
     let seen = seen.lock().unwrap().clone();
     assert!(seen.len() > 100, "the listener heard the run");
     let mut families: BTreeMap<&str, usize> = BTreeMap::new();
+    let drivers: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("drivers.json")).unwrap()).unwrap();
+    let classes: Vec<&str> = drivers["drivers"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|d| d["class"].as_str().unwrap())
+        .collect();
+    assert!(classes.contains(&"a") && classes.contains(&"b"), "{classes:?}");
+    let needles: Vec<[u8; 8]> = private
+        .iter()
+        .flat_map(|x| [x.to_le_bytes(), x.to_be_bytes()])
+        .collect();
     for (key, payload) in seen.iter() {
+        for n in &needles {
+            assert!(
+                !payload.windows(8).any(|w| w == n),
+                "{key}: a private ξ on the wire"
+            );
+        }
         let family = keys
             .family(key)
             .unwrap_or_else(|| panic!("key outside the table: {key}"));
