@@ -363,7 +363,11 @@ pub async fn run(
             (sn.known(k), sn.blind(k, BLIND_TICKS))
         };
         let t0 = (k - 1) as f64 * dt;
-        at_rest_ticks = if odom.v < AT_REST_MPS { at_rest_ticks + 1 } else { 0 };
+        at_rest_ticks = if odom.v < AT_REST_MPS {
+            at_rest_ticks + 1
+        } else {
+            0
+        };
         let own_xi = if at_rest_ticks as f64 * dt >= PRIVATE_XI_AT_REST_S {
             others_xi
         } else {

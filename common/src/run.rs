@@ -751,10 +751,16 @@ mod tests {
                 // are still too close to be side by side, which reaches
                 // past the first stop line of each: a vehicle waiting
                 // there is still ahead on the other's range sensor
-                let split = road.layout.split(a, b).map_or(f64::INFINITY, |s| s.shared_m);
+                let split = road
+                    .layout
+                    .split(a, b)
+                    .map_or(f64::INFINITY, |s| s.shared_m);
                 assert!(until >= split - 1e-9, "{a} {b}: {until} < {split}");
                 let first_line = |r: usize| {
-                    road.zones_on(r).iter().map(|z| z.member.line).fold(f64::INFINITY, f64::min)
+                    road.zones_on(r)
+                        .iter()
+                        .map(|z| z.member.line)
+                        .fold(f64::INFINITY, f64::min)
                 };
                 assert!(
                     first_line(b) - scenario.params.length_m < until,

@@ -247,7 +247,10 @@ pub fn proofs(
 /// Whether a vehicle may become unstoppable, given the vehicles on the
 /// other routes through the zone (see the module documentation).
 pub fn may_commit(others: &[Seen], blind: bool, turns: &Turns, p: &Params) -> bool {
-    !blind && proofs(others, &[], |_, _| None, turns, p).into_iter().all(|x| x)
+    !blind
+        && proofs(others, &[], |_, _| None, turns, p)
+            .into_iter()
+            .all(|x| x)
 }
 
 /// The largest acceleration `≤ u` that leaves a vehicle `x` m before the
@@ -423,18 +426,30 @@ mod tests {
             ..j
         };
         assert!(!follower.proven(&turns, &p));
-        assert_eq!(proofs(&[j, follower], &[], |_, _| None, &turns, &p), vec![true, true]);
+        assert_eq!(
+            proofs(&[j, follower], &[], |_, _| None, &turns, &p),
+            vec![true, true]
+        );
         let elsewhere = Seen {
             queue: Some((1, 5.0)),
             ..follower
         };
-        assert_eq!(proofs(&[j, elsewhere], &[], |_, _| None, &turns, &p), vec![true, false]);
+        assert_eq!(
+            proofs(&[j, elsewhere], &[], |_, _| None, &turns, &p),
+            vec![true, false]
+        );
         let ahead = Seen {
             queue: Some((0, 1.0)),
             ..follower
         };
-        assert_eq!(proofs(&[j, ahead], &[], |_, _| None, &turns, &p), vec![true, false]);
-        assert_eq!(proofs(&[later, follower], &[], |_, _| None, &turns, &p), vec![false, false]);
+        assert_eq!(
+            proofs(&[j, ahead], &[], |_, _| None, &turns, &p),
+            vec![true, false]
+        );
+        assert_eq!(
+            proofs(&[later, follower], &[], |_, _| None, &turns, &p),
+            vec![false, false]
+        );
     }
 
     #[test]
@@ -468,7 +483,10 @@ mod tests {
             entered: 6.0,
             ..leader
         };
-        assert_eq!(proofs(&[follower], &[behind], lane, &turns, &p), vec![false]);
+        assert_eq!(
+            proofs(&[follower], &[behind], lane, &turns, &p),
+            vec![false]
+        );
         // not from another lane
         assert_eq!(
             proofs(&[follower], &[leader], |_, _| None, &turns, &p),
@@ -477,7 +495,10 @@ mod tests {
         // not where the leader's rear, stopped at its line, may be past
         // where the two are one file (the follower no longer follows it)
         let parted = |a: usize, b: usize| lane(a, b).map(|_| 28.0);
-        assert_eq!(proofs(&[follower], &[leader], parted, &turns, &p), vec![false]);
+        assert_eq!(
+            proofs(&[follower], &[leader], parted, &turns, &p),
+            vec![false]
+        );
         // not when the leader may stop so far on that the follower behind
         // it could still pass its own line
         let far = Leader {

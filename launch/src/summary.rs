@@ -464,7 +464,10 @@ pub fn summarize(
         .collect();
     let mut groups: BTreeMap<(&str, String), Vec<f64>> = BTreeMap::new();
     for (a, d) in &per_vehicle {
-        groups.entry(("route", a.route.clone())).or_default().push(*d);
+        groups
+            .entry(("route", a.route.clone()))
+            .or_default()
+            .push(*d);
         if let Some(c) = classes.get(a.id.as_str()) {
             groups.entry(("drivers", c.clone())).or_default().push(*d);
         }

@@ -104,7 +104,10 @@ async fn only_state_travels_on_the_bus() {
         .iter()
         .map(|d| d["class"].as_str().unwrap())
         .collect();
-    assert!(classes.contains(&"a") && classes.contains(&"b"), "{classes:?}");
+    assert!(
+        classes.contains(&"a") && classes.contains(&"b"),
+        "{classes:?}"
+    );
     let needles: Vec<[u8; 8]> = private
         .iter()
         .flat_map(|x| [x.to_le_bytes(), x.to_be_bytes()])

@@ -4,6 +4,8 @@
 //! alike), and impatience bounds the delay of an approach that pure least
 //! action starves.
 
+#![allow(clippy::unwrap_used)] // in tests a failed unwrap is a failed test
+
 mod support;
 
 use std::collections::BTreeMap;
@@ -65,12 +67,23 @@ fn a_mixed_population_is_safe_leaves_and_each_agent_gives_the_others_the_same_sl
         .as_array()
         .unwrap()
         .iter()
-        .map(|d| (d["id"].as_str().unwrap().to_owned(), d["xi"].as_f64().unwrap()))
+        .map(|d| {
+            (
+                d["id"].as_str().unwrap().to_owned(),
+                d["xi"].as_f64().unwrap(),
+            )
+        })
         .collect();
     assert_eq!(xi.len() as u64, s["vehicles"].as_u64().unwrap());
-    assert!(xi.values().any(|&x| x < 0.0) && xi.values().any(|&x| x > 0.0), "{xi:?}");
+    assert!(
+        xi.values().any(|&x| x < 0.0) && xi.values().any(|&x| x > 0.0),
+        "{xi:?}"
+    );
     let manifest = std::fs::read_to_string(out_dir.join("manifest.json")).unwrap();
-    assert!(!manifest.contains("\"class\""), "per-vehicle drivers in the manifest");
+    assert!(
+        !manifest.contains("\"class\""),
+        "per-vehicle drivers in the manifest"
+    );
     // per-class delays in the summary
     let classes: Vec<&str> = s["delay_groups"]
         .as_array()
@@ -105,10 +118,17 @@ fn a_mixed_population_is_safe_leaves_and_each_agent_gives_the_others_the_same_sl
         }
     }
     let mean = record["mean_xi"].as_f64().unwrap();
-    assert!((mean - 0.08).abs() < 1e-12, "the classes' weighted mean: {mean}");
+    assert!(
+        (mean - 0.08).abs() < 1e-12,
+        "the classes' weighted mean: {mean}"
+    );
     let (mut third, mut own) = (0, 0);
     for ((k, who), by) in &given {
-        let others: Vec<f64> = by.iter().filter(|(a, _)| *a != who).map(|(_, &x)| x).collect();
+        let others: Vec<f64> = by
+            .iter()
+            .filter(|(a, _)| *a != who)
+            .map(|(_, &x)| x)
+            .collect();
         for w in others.windows(2) {
             assert!((w[0] - w[1]).abs() < 1e-12, "tick {k}, {who}: {by:?}");
             third += 1;
@@ -123,7 +143,10 @@ fn a_mixed_population_is_safe_leaves_and_each_agent_gives_the_others_the_same_sl
             own += 1;
         }
     }
-    assert!(third > 0 && own > 0, "the run coupled vehicles: {third} {own}");
+    assert!(
+        third > 0 && own > 0,
+        "the run coupled vehicles: {third} {own}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -142,8 +165,18 @@ fn starved_p95(dir: &Path, impatience: &str) -> f64 {
         RUN_DEADLINE,
     );
     let s = summary(&out_dir);
-    assert_eq!(s["violations"], 0, "{}", String::from_utf8_lossy(&out.stdout));
-    assert_eq!(s["completed"], s["vehicles"], "{}", String::from_utf8_lossy(&out.stdout));
+    assert_eq!(
+        s["violations"],
+        0,
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    assert_eq!(
+        s["completed"],
+        s["vehicles"],
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
     s["delay_groups"]
         .as_array()
         .unwrap()
@@ -159,7 +192,10 @@ fn impatience_bounds_the_delay_of_an_approach_least_action_starves() {
     let patient = starved_p95(&dir, "0");
     let impatient = starved_p95(&dir, "0.05");
     // measured at ef7de1e: 92.3 s against 43.5 s
-    assert!(patient > 60.0, "the scenario starves the side road: {patient}");
+    assert!(
+        patient > 60.0,
+        "the scenario starves the side road: {patient}"
+    );
     assert!(
         impatient < 0.7 * patient,
         "impatience bounds it: {impatient} against {patient}"

@@ -111,7 +111,11 @@ impl Drivers {
         };
         let ok = |v: f64, lo: f64, hi: f64| v.is_finite() && (lo..=hi).contains(&v);
         if !ok(self.xi_sd, 0.0, XI_MAX) {
-            return Err(err("drivers.xi_sd".into(), self.xi_sd.to_string(), "[0, 100]"));
+            return Err(err(
+                "drivers.xi_sd".into(),
+                self.xi_sd.to_string(),
+                "[0, 100]",
+            ));
         }
         if !ok(self.impatience_per_s, 0.0, IMPATIENCE_MAX_PER_S) {
             return Err(err(

@@ -537,7 +537,9 @@ fn drivers_errors_name_the_field() {
     assert_eq!(f, "params.xi");
     // an unknown field is a parse error naming it
     match Scenario::parse_toml(&with("[drivers]\nxi_mean = 1.0"), "x.toml") {
-        Err(ScenarioError::Parse { message, .. }) => assert!(message.contains("xi_mean"), "{message}"),
+        Err(ScenarioError::Parse { message, .. }) => {
+            assert!(message.contains("xi_mean"), "{message}")
+        }
         other => panic!("{other:?}"),
     }
 }
@@ -554,7 +556,12 @@ fn drivers_are_drawn_from_the_seed_and_leave_the_demand_alone() {
     assert_eq!(a.len(), demand.len());
     for (d, v) in a.iter().zip(&demand) {
         assert_eq!(d.id, v.id);
-        let class = m.drivers.classes.iter().find(|c| c.name == d.class).unwrap();
+        let class = m
+            .drivers
+            .classes
+            .iter()
+            .find(|c| c.name == d.class)
+            .unwrap();
         assert_eq!(d.xi, class.xi);
     }
     // shares, roughly, over many vehicles
@@ -569,7 +576,11 @@ fn drivers_are_drawn_from_the_seed_and_leave_the_demand_alone() {
         .collect();
     let drawn = m.drivers.draw(1, &many, 0.0);
     let share = |name: &str| drawn.iter().filter(|d| d.class == name).count() as f64 / 4000.0;
-    assert!((share("defensive") - 0.25).abs() < 0.03, "{}", share("defensive"));
+    assert!(
+        (share("defensive") - 0.25).abs() < 0.03,
+        "{}",
+        share("defensive")
+    );
     assert!((share("normal") - 0.5).abs() < 0.03, "{}", share("normal"));
     // a normal spread around params.xi
     let normal = Drivers {
@@ -579,9 +590,15 @@ fn drivers_are_drawn_from_the_seed_and_leave_the_demand_alone() {
     let xs: Vec<f64> = normal.draw(1, &many, 1.0).iter().map(|d| d.xi).collect();
     let mean = xs.iter().sum::<f64>() / xs.len() as f64;
     let sd = (xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / xs.len() as f64).sqrt();
-    assert!((mean - 1.0).abs() < 0.05 && (sd - 0.5).abs() < 0.05, "{mean} {sd}");
+    assert!(
+        (mean - 1.0).abs() < 0.05 && (sd - 0.5).abs() < 0.05,
+        "{mean} {sd}"
+    );
     // and alike drivers are the paper's
-    assert!(Drivers::default().draw(1, &many, 0.0).iter().all(|d| d.xi == 0.0));
+    assert!(Drivers::default()
+        .draw(1, &many, 0.0)
+        .iter()
+        .all(|d| d.xi == 0.0));
 }
 
 #[test]
