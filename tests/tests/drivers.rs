@@ -93,6 +93,15 @@ fn a_mixed_population_is_safe_leaves_and_each_agent_gives_the_others_the_same_sl
         .map(|g| g["name"].as_str().unwrap())
         .collect();
     assert!(!classes.is_empty(), "{}", s["delay_groups"]);
+    // and in the report, a table of their own
+    let report = std::fs::read_to_string(out_dir.join("report.html")).unwrap();
+    assert!(report.contains(r#"<table id="delay-groups">"#));
+    for c in &classes {
+        assert!(
+            report.contains(&format!("<td>drivers</td><td>{c}</td>")),
+            "{c}"
+        );
+    }
 
     // Every audit line lists the slack its agent gave each coupled
     // vehicle. At one tick, two agents give a third vehicle the same slack

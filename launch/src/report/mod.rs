@@ -177,6 +177,36 @@ fn kv_table(id: &str, caption: &str, rows: &[(String, Value)]) -> String {
     s
 }
 
+/// The delays per route and per driver class (`delay_groups` of the
+/// summary; nothing for records written before it).
+fn delay_groups(summary: &serde_json::Map<String, Value>) -> String {
+    let Some(groups) = summary.get("delay_groups").and_then(Value::as_array) else {
+        return String::new();
+    };
+    if groups.is_empty() {
+        return String::new();
+    }
+    let mut s = String::from(
+        r#"<section id="groups-section"><h2>Delay per route and per driver</h2><p class="caption">The delays of the vehicles that left, per route and per driver class (drivers.json: each driver's private ξ, which only its own agent knew).</p><table id="delay-groups"><thead><tr><th>by</th><th>group</th><th>vehicles</th><th>mean delay (s)</th><th>p95 delay (s)</th><th>max delay (s)</th></tr></thead><tbody>"#,
+    );
+    for g in groups {
+        let text = |k: &str| esc(g.get(k).and_then(Value::as_str).unwrap_or(""));
+        let num = |k: &str| g.get(k).and_then(Value::as_f64).unwrap_or(f64::NAN);
+        let _ = write!(
+            s,
+            r#"<tr><td>{}</td><td>{}</td><td class="num">{}</td><td class="num">{:.1}</td><td class="num">{:.1}</td><td class="num">{:.1}</td></tr>"#,
+            text("by"),
+            text("name"),
+            g.get("vehicles").and_then(Value::as_u64).unwrap_or(0),
+            num("mean_delay_s"),
+            num("p95_delay_s"),
+            num("max_delay_s"),
+        );
+    }
+    s.push_str("</tbody></table></section>");
+    s
+}
+
 /// The commit agreement of a summary: `commit_agreement`, or in records
 /// written before it was renamed, `order_agreement`.
 pub(crate) fn commit_agreement(summary: &serde_json::Map<String, Value>) -> Option<f64> {
@@ -272,9 +302,11 @@ pub fn render(rec: &RunRecord) -> Result<String, ReportError> {
         policy.as_str().unwrap_or("?")
     );
     let (verdict, good) = verdict(&rec.summary);
+    // (the delay groups have a table of their own)
     let summary_rows: Vec<(String, Value)> = rec
         .summary
         .iter()
+        .filter(|(k, _)| k.as_str() != "delay_groups")
         .map(|(k, v)| (k.clone(), v.clone()))
         .collect();
     let mut run_rows: Vec<(String, Value)> = vec![
@@ -357,6 +389,7 @@ pub fn render(rec: &RunRecord) -> Result<String, ReportError> {
         r#"<section id="delay-section"><h2>Delay distribution</h2><p class="caption">Per approach, how many vehicles were delayed by how much (the delay of summary.json, per vehicle).</p>{}</section>"#,
         charts::delay(rec)
     );
+    h.push_str(&delay_groups(&rec.summary));
     let _ = write!(
         h,
         r#"<section id="summary-section"><h2>Summary, run and parameters</h2><div class="tables">{}{}{}</div>
