@@ -144,6 +144,11 @@ impl Shield<'_> {
             .filter(|kn| kn.beacon.id != *self.me)
             .filter_map(|kn| self.leader(kn, k))
             .collect();
+        let queue: Vec<(usize, f64)> = known
+            .iter()
+            .filter(|kn| kn.beacon.id != *self.me)
+            .map(|kn| (kn.beacon.route as usize, kn.beacon.entered_at))
+            .collect();
         let one_file = |a: usize, b: usize| self.road.one_file_until(a, b);
         for z in ahead {
             let others: Vec<(&VehicleId, Seen)> = known
@@ -155,7 +160,7 @@ impl Shield<'_> {
             // a standoff: someone unproven who is at rest (waiting for
             // this vehicle to become provable) or would be proven from a
             // fresh beacon — staleness, not a crossing
-            let proven = shield::proofs(&seen, &leaders, one_file, self.turns, p);
+            let proven = shield::proofs(&seen, &leaders, &queue, one_file, self.turns, p);
             stale |= seen.iter().zip(&proven).any(|(o, &proven)| {
                 !proven
                     && (o.v <= 0.0

@@ -209,7 +209,15 @@ pub struct Leader {
 ///   distance alike, so the two compare as they stand: the follower stops
 ///   behind the leader's rear, `gap_min` back. This is what proves a queue
 ///   behind a leader that turns elsewhere, or that is of the judging
-///   vehicle's own class here.
+///   vehicle's own class here. Each vehicle known to queue between
+///   the two (`queue`: every known vehicle's route and `entered_at`; those
+///   entered between them, on a route that keeps one file with both, and
+///   with each other such, for as far as the leader's rear can get) stops
+///   a length and `gap_min` further back, so with `n` of them the
+///   leader's rear may be `n · (length + gap_min)` beyond the follower's
+///   line. Without this, a right turn's queue, whose line is 8 m before
+///   the through lane's, was unprovable behind a leader waiting at the
+///   later line three vehicles ahead.
 ///
 /// Without this, a queue behind a vehicle waiting at its line is
 /// unprovable from stale beacons (at rest 5 m back, from a beacon 1.6 s
@@ -217,6 +225,7 @@ pub struct Leader {
 pub fn proofs(
     others: &[Seen],
     leaders: &[Leader],
+    queue: &[(usize, f64)],
     one_file: impl Fn(usize, usize) -> Option<f64>,
     turns: &Turns,
     p: &Params,
@@ -235,9 +244,24 @@ pub fn proofs(
                     }) || leaders.iter().any(|h| {
                         // its rear, stopped before its line
                         let rear = h.line_m - p.length_m;
-                        h.entered < entered
-                            && rear <= f.line_m
-                            && one_file(route, h.route).is_some_and(|until| rear < until)
+                        let along = |a: usize, b: usize| one_file(a, b).is_some_and(|u| rear < u);
+                        if !(h.entered < entered && along(route, h.route)) {
+                            return false;
+                        }
+                        // the vehicles known to queue between them, on
+                        // the file wherever they are behind the leader
+                        let mut chain: Vec<usize> = vec![h.route, route];
+                        let mut between = 0.0;
+                        for &(r, e) in queue {
+                            if h.entered < e
+                                && e < entered
+                                && chain.iter().all(|&c| along(r, c) && along(c, r))
+                            {
+                                chain.push(r);
+                                between += 1.0;
+                            }
+                        }
+                        rear - between * (p.length_m + p.gap_min_m) <= f.line_m
                     })
                 })
         })
@@ -248,7 +272,7 @@ pub fn proofs(
 /// other routes through the zone (see the module documentation).
 pub fn may_commit(others: &[Seen], blind: bool, turns: &Turns, p: &Params) -> bool {
     !blind
-        && proofs(others, &[], |_, _| None, turns, p)
+        && proofs(others, &[], &[], |_, _| None, turns, p)
             .into_iter()
             .all(|x| x)
 }
@@ -427,7 +451,7 @@ mod tests {
         };
         assert!(!follower.proven(&turns, &p));
         assert_eq!(
-            proofs(&[j, follower], &[], |_, _| None, &turns, &p),
+            proofs(&[j, follower], &[], &[], |_, _| None, &turns, &p),
             vec![true, true]
         );
         let elsewhere = Seen {
@@ -435,7 +459,7 @@ mod tests {
             ..follower
         };
         assert_eq!(
-            proofs(&[j, elsewhere], &[], |_, _| None, &turns, &p),
+            proofs(&[j, elsewhere], &[], &[], |_, _| None, &turns, &p),
             vec![true, false]
         );
         let ahead = Seen {
@@ -443,11 +467,11 @@ mod tests {
             ..follower
         };
         assert_eq!(
-            proofs(&[j, ahead], &[], |_, _| None, &turns, &p),
+            proofs(&[j, ahead], &[], &[], |_, _| None, &turns, &p),
             vec![true, false]
         );
         assert_eq!(
-            proofs(&[later, follower], &[], |_, _| None, &turns, &p),
+            proofs(&[later, follower], &[], &[], |_, _| None, &turns, &p),
             vec![false, false]
         );
     }
@@ -477,26 +501,29 @@ mod tests {
             line_m: 33.7,
         };
         let lane = |a: usize, b: usize| (a != b && a < 2 && b < 2).then_some(34.0);
-        assert_eq!(proofs(&[follower], &[leader], lane, &turns, &p), vec![true]);
+        assert_eq!(
+            proofs(&[follower], &[leader], &[], lane, &turns, &p),
+            vec![true]
+        );
         // not if it entered after the follower: it is behind, not ahead
         let behind = Leader {
             entered: 6.0,
             ..leader
         };
         assert_eq!(
-            proofs(&[follower], &[behind], lane, &turns, &p),
+            proofs(&[follower], &[behind], &[], lane, &turns, &p),
             vec![false]
         );
         // not from another lane
         assert_eq!(
-            proofs(&[follower], &[leader], |_, _| None, &turns, &p),
+            proofs(&[follower], &[leader], &[], |_, _| None, &turns, &p),
             vec![false]
         );
         // not where the leader's rear, stopped at its line, may be past
         // where the two are one file (the follower no longer follows it)
         let parted = |a: usize, b: usize| lane(a, b).map(|_| 28.0);
         assert_eq!(
-            proofs(&[follower], &[leader], parted, &turns, &p),
+            proofs(&[follower], &[leader], &[], parted, &turns, &p),
             vec![false]
         );
         // not when the leader may stop so far on that the follower behind
@@ -505,8 +532,55 @@ mod tests {
             line_m: 33.0 + p.length_m + 0.1,
             ..leader
         };
-        let long = |a: usize, b: usize| lane(a, b).map(|_| 60.0);
-        assert_eq!(proofs(&[follower], &[far], long, &turns, &p), vec![false]);
+        let long = |a: usize, b: usize| (a < 2 && b < 2).then_some(60.0);
+        assert_eq!(
+            proofs(&[follower], &[far], &[], long, &turns, &p),
+            vec![false]
+        );
+        // unless vehicles queue between them: each stops a length and
+        // gap_min further back; only those of the file count, and only
+        // those that entered between the two
+        let gap = p.length_m + p.gap_min_m;
+        let further = Leader {
+            line_m: 33.0 + p.length_m + gap - 0.1,
+            ..leader
+        };
+        assert_eq!(
+            proofs(&[follower], &[further], &[], long, &turns, &p),
+            vec![false]
+        );
+        assert_eq!(
+            proofs(&[follower], &[further], &[(0, 4.0)], long, &turns, &p),
+            vec![true]
+        );
+        let other_lane = |a: usize, b: usize| (a < 2 && b < 2).then_some(60.0);
+        assert_eq!(
+            proofs(&[follower], &[further], &[(2, 4.0)], other_lane, &turns, &p),
+            vec![false]
+        );
+        assert_eq!(
+            proofs(
+                &[follower],
+                &[further],
+                &[(0, 6.0), (0, 2.0)],
+                long,
+                &turns,
+                &p
+            ),
+            vec![false]
+        );
+        let two = Leader {
+            line_m: 33.0 + p.length_m + 2.0 * gap - 0.1,
+            ..leader
+        };
+        assert_eq!(
+            proofs(&[follower], &[two], &[(0, 4.0)], long, &turns, &p),
+            vec![false]
+        );
+        assert_eq!(
+            proofs(&[follower], &[two], &[(0, 4.0), (1, 4.5)], long, &turns, &p),
+            vec![true]
+        );
     }
 
     proptest! {
