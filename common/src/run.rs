@@ -469,6 +469,11 @@ impl RunRoad {
         if a == b {
             return Some(f64::INFINITY);
         }
+        // (the lane test first: the shield asks this of every pair of
+        // vehicles it judges, and most are of different lanes)
+        if self.layout.lane_of(a)? != self.layout.lane_of(b)? {
+            return None;
+        }
         self.layout.split(a, b)?;
         self.shared(a, b)
             .iter()
