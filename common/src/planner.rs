@@ -208,6 +208,28 @@ pub fn free_entry(a: &Approach, p: &Params) -> FreeEntry {
 /// zone but the order makes it wait, or nothing on the entry grid up to
 /// the search horizon satisfies the bounds and the gap to the leader.
 pub fn plan(a: &Approach, t_req: f64, leader: Option<Leader<'_>>, p: &Params) -> Option<Plan> {
+    search(a, t_req, leader, p, Search::Bisect)
+}
+
+/// How [`search`] judges a follower's stop-and-go candidates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Search {
+    /// By their grid index, against the bisected first one that keeps the
+    /// gap ([`StopAndGoGaps`]).
+    Bisect,
+    /// One gap check each: the definition, which the tests compare with.
+    #[cfg_attr(not(test), allow(dead_code))]
+    Every,
+}
+
+/// [`plan`], with the way stop-and-go candidates are judged.
+fn search(
+    a: &Approach,
+    t_req: f64,
+    leader: Option<Leader<'_>>,
+    p: &Params,
+    how: Search,
+) -> Option<Plan> {
     let (x, v0) = (a.entry_m, a.speed_mps);
     let occ = p.occupancy_m();
     let mut t_req = t_req;
@@ -259,20 +281,40 @@ pub fn plan(a: &Approach, t_req: f64, leader: Option<Leader<'_>>, p: &Params) ->
         _ => None,
     };
     let stop = stop_shape(x, v0, v_lo, rest_cap, check, p);
+    let gap_ok = |plan: &Plan| {
+        check.is_none_or(|(lead, off, g)| {
+            plan.trajectory().min_gap_to(lead, off, plan.t_out) - p.length_m >= g - TOL
+        })
+    };
+    // A stop-and-go plan that keeps the gap at entry `t` keeps it at every
+    // later entry too (see `StopAndGoGaps`), so the grid index from which
+    // it does is found by bisection, and a stop-and-go candidate is judged
+    // by its index alone. Only direct candidates need a gap check each.
+    // The result is the same as checking every candidate: an infeasible
+    // search used to make one gap check per grid point of the horizon.
+    let stop_and_go_at = |t: f64| {
+        stop.as_ref()
+            .and_then(|sh| stop_and_go_plan(sh, v0, t, occ))
+    };
+    let mut sg = StopAndGoGaps::new(k, (horizon / q).floor() as i64);
     while t <= horizon {
         let direct = direct_plan(x, v0, t, v_lo, v_hi, occ, p);
-        let stopping = stop
-            .as_ref()
-            .and_then(|sh| stop_and_go_plan(sh, v0, t, occ));
+        let stopping = stop_and_go_at(t);
         // The cheaper branch first; the direct one on a tie.
         let chosen = match (direct, stopping) {
             (Some(d), Some(s)) => Some(if s.energy < d.energy { s } else { d }),
             (d, s) => d.or(s),
         };
         if let Some(plan) = chosen {
-            let ok = check.is_none_or(|(lead, off, g)| {
-                plan.trajectory().min_gap_to(lead, off, plan.t_out) - p.length_m >= g - TOL
-            });
+            let on_grid = t == k as f64 * q;
+            let bisect = how == Search::Bisect && check.is_some();
+            let ok = if plan.kind == PlanKind::StopAndGo && on_grid && bisect {
+                sg.keeps_gap_at(k, |j| {
+                    stop_and_go_at(j as f64 * q).is_some_and(|s| gap_ok(&s))
+                })
+            } else {
+                gap_ok(&plan)
+            };
             if ok {
                 return Some(plan);
             }
@@ -283,6 +325,57 @@ pub fn plan(a: &Approach, t_req: f64, leader: Option<Leader<'_>>, p: &Params) ->
         t = k as f64 * q;
     }
     None
+}
+
+/// Where on the entry grid a follower's stop-and-go plan starts to keep
+/// its gap to the leader, found by bisection on first use.
+///
+/// The stop-and-go shape does not depend on the entry time: a later entry
+/// `t + Δ` brakes the same way, rests `Δ` longer, and pulls away the same
+/// way `Δ` later. While it brakes the gap is the same; while it rests the
+/// leader, which never reverses, only gets further ahead; and from then on
+/// the follower is where it was `Δ` earlier, while the leader is no nearer.
+/// So if the plan keeps the gap at one entry, it keeps it at every later
+/// one: the grid indices that keep it are a final run of the grid.
+#[derive(Debug)]
+struct StopAndGoGaps {
+    /// The grid indices searched: the first candidate's and the horizon's.
+    k_first: i64,
+    k_last: i64,
+    /// The first index that keeps the gap, once searched (`i64::MAX`: none).
+    first: Option<i64>,
+}
+
+impl StopAndGoGaps {
+    fn new(k_first: i64, k_last: i64) -> Self {
+        Self {
+            k_first,
+            k_last,
+            first: None,
+        }
+    }
+
+    /// Whether the stop-and-go plan entering at grid index `k` keeps the
+    /// gap, where `keeps(j)` checks index `j` itself.
+    fn keeps_gap_at(&mut self, k: i64, mut keeps: impl FnMut(i64) -> bool) -> bool {
+        let (k_first, k_last) = (self.k_first, self.k_last);
+        let first = *self.first.get_or_insert_with(|| {
+            if k_last < k_first || !keeps(k_last) {
+                return i64::MAX;
+            }
+            let (mut lo, mut hi) = (k_first, k_last);
+            while lo < hi {
+                let mid = lo + (hi - lo) / 2;
+                if keeps(mid) {
+                    hi = mid;
+                } else {
+                    lo = mid + 1;
+                }
+            }
+            hi
+        });
+        k >= first
+    }
 }
 
 /// Direct approach: `u(t) = c1 + c2·t`, reaching `(x, v1)` at `t`.
@@ -595,6 +688,85 @@ mod tests {
             entry_m: x,
             speed_mps: v,
         })
+    }
+
+    /// A follower's plan by bisection and by checking every candidate,
+    /// behind a leader that entered with `lead_req` from `(lead_x, lead_v)`.
+    fn both_searches(
+        (lead_x, lead_v, lead_req): (f64, f64, f64),
+        (spacing, v, t_req): (f64, f64, f64),
+    ) -> Option<(Option<Plan>, Option<Plan>)> {
+        let params = p();
+        let la = Approach {
+            entry_m: lead_x,
+            speed_mps: lead_v,
+        };
+        let lead = plan(&la, lead_req, None, &params)?;
+        let fa = Approach {
+            entry_m: lead_x + spacing,
+            speed_mps: v,
+        };
+        let leader = Some(Leader {
+            plan: &lead,
+            offset_m: spacing,
+        });
+        Some((
+            search(&fa, t_req, leader, &params, Search::Bisect),
+            search(&fa, t_req, leader, &params, Search::Every),
+        ))
+    }
+
+    /// The bisection over stop-and-go candidates answers exactly what
+    /// checking every one does, on a fixed grid of leaders and followers
+    /// that has infeasible searches and stop-and-go answers in it (counted,
+    /// so that the comparison cannot pass by never meeting them).
+    #[test]
+    fn bisected_follower_search_equals_checking_every_candidate() {
+        let (mut infeasible, mut stop_and_go, mut cases) = (0, 0, 0);
+        for lead_x in [1.0, 6.0, 15.0, 30.0] {
+            for lead_v in [0.0, 2.0, 6.0] {
+                for lead_req in [0.0, 4.0, 12.0] {
+                    for spacing in [4.6, 5.5, 8.0, 15.0] {
+                        for v in [0.0, 3.0, 7.0] {
+                            for t_req in [0.0, 3.0, 9.0] {
+                                let lead = (lead_x, lead_v, lead_req);
+                                let Some((b, e)) = both_searches(lead, (spacing, v, t_req)) else {
+                                    continue;
+                                };
+                                assert_eq!(b, e, "leader {lead:?}, follower {spacing} {v} {t_req}");
+                                cases += 1;
+                                infeasible += usize::from(e.is_none());
+                                stop_and_go +=
+                                    usize::from(e.is_some_and(|pl| pl.kind == PlanKind::StopAndGo));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        assert!(
+            infeasible > 10 && stop_and_go > 10,
+            "{cases} cases: {infeasible} infeasible, {stop_and_go} stop-and-go"
+        );
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(1000))]
+
+        /// The same on random leaders and followers.
+        #[test]
+        fn bisected_follower_search_equals_checking_every_candidate_at_random(
+            lead_x in 0.5f64..30.0,
+            lead_v in 0.0f64..8.0,
+            lead_req in 0.0f64..15.0,
+            spacing in 4.5f64..20.0,
+            v in 0.0f64..8.0,
+            t_req in 0.0f64..30.0,
+        ) {
+            if let Some((b, e)) = both_searches((lead_x, lead_v, lead_req), (spacing, v, t_req)) {
+                prop_assert_eq!(b, e);
+            }
+        }
     }
 
     proptest! {

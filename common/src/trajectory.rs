@@ -9,7 +9,7 @@
 use serde::{Deserialize, Serialize};
 
 /// A piece of motion with constant jerk, starting at time `t0`.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Segment {
     /// Start time (s) relative to the plan's observation time.
     pub t0: f64,
@@ -59,11 +59,21 @@ impl Segment {
     }
 }
 
+/// The most pieces a [`Trajectory`] holds. The model's plans have at most
+/// three (brake, wait, pull away).
+pub const MAX_PIECES: usize = 3;
+
 /// A plan: contiguous segments from `t = 0`; after the last segment the
 /// vehicle holds its final speed (zero acceleration) forever.
-#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
+///
+/// The pieces live inline, not on the heap: the planner builds a trajectory
+/// at every candidate entry of every follower search, and an allocation
+/// there cost more than the gap check itself.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Trajectory {
-    segments: Vec<Segment>,
+    /// The first `len` are the pieces; the rest stay at their default.
+    pieces: [Segment; MAX_PIECES],
+    len: usize,
     /// Final state, the start of the constant-speed tail.
     end: Kinematics,
     end_t: f64,
@@ -73,7 +83,8 @@ impl Trajectory {
     /// An empty plan at rest at the origin.
     pub fn new(v0: f64) -> Self {
         Self {
-            segments: Vec::new(),
+            pieces: [Segment::default(); MAX_PIECES],
+            len: 0,
             end: Kinematics {
                 s: 0.0,
                 v: v0,
@@ -85,10 +96,19 @@ impl Trajectory {
 
     /// Appends a piece of motion with starting acceleration `a0` and jerk
     /// `jerk`, lasting `dur` seconds. Zero-length pieces are dropped.
+    ///
+    /// # Panics
+    ///
+    /// When the trajectory already holds [`MAX_PIECES`] pieces (like
+    /// indexing past a slice: the planner's shapes never do).
     pub fn push(&mut self, dur: f64, a0: f64, jerk: f64) {
         if dur <= 0.0 {
             return;
         }
+        assert!(
+            self.len < MAX_PIECES,
+            "a trajectory holds at most {MAX_PIECES} pieces"
+        );
         let seg = Segment {
             t0: self.end_t,
             dur,
@@ -104,12 +124,13 @@ impl Trajectory {
             a: 0.0,
         };
         self.end_t = seg.t1();
-        self.segments.push(seg);
+        self.pieces[self.len] = seg;
+        self.len += 1;
     }
 
     /// The pieces, in time order.
     pub fn segments(&self) -> &[Segment] {
-        &self.segments
+        &self.pieces[..self.len]
     }
 
     /// Time (s) at which the last piece ends.
@@ -122,7 +143,7 @@ impl Trajectory {
     pub fn at(&self, t: f64) -> Kinematics {
         match self.segment_index(t) {
             Some(i) => {
-                let seg = &self.segments[i];
+                let seg = &self.segments()[i];
                 seg.at_local((t - seg.t0).clamp(0.0, seg.dur))
             }
             None if t <= 0.0 => self.start(),
@@ -136,7 +157,7 @@ impl Trajectory {
 
     /// State at `t = 0`.
     pub fn start(&self) -> Kinematics {
-        self.segments
+        self.segments()
             .first()
             .map(|s| Kinematics {
                 s: s.s0,
@@ -148,20 +169,21 @@ impl Trajectory {
 
     /// Jerk in force at time `t` (s).
     fn jerk_at(&self, t: f64) -> f64 {
-        self.segment_index(t).map_or(0.0, |i| self.segments[i].jerk)
+        self.segment_index(t)
+            .map_or(0.0, |i| self.segments()[i].jerk)
     }
 
     fn segment_index(&self, t: f64) -> Option<usize> {
-        if self.segments.is_empty() || t < 0.0 || t > self.end_t {
+        if self.segments().is_empty() || t < 0.0 || t > self.end_t {
             return None;
         }
-        let i = self.segments.partition_point(|s| s.t1() < t);
-        Some(i.min(self.segments.len() - 1))
+        let i = self.segments().partition_point(|s| s.t1() < t);
+        Some(i.min(self.segments().len() - 1))
     }
 
     /// `∫ u² dt` (m²/s³) over the whole plan (the tail contributes nothing).
     pub fn energy(&self) -> f64 {
-        self.segments.iter().map(Segment::energy).sum()
+        self.segments().iter().map(Segment::energy).sum()
     }
 
     /// Minimum over `t ∈ [0, t_end]` of `leader(t) + offset − self(t)`, the
@@ -170,21 +192,13 @@ impl Trajectory {
     /// coordinate. Exact: on every piece the difference is a cubic, and its
     /// minimum is at an end or at a root of its derivative.
     pub fn min_gap_to(&self, leader: &Trajectory, offset: f64, t_end: f64) -> f64 {
-        // The breakpoints, on the stack for the usual few segments (this
-        // runs at every candidate entry of every follower search).
-        let n = self.segments.len() + leader.segments.len() + 2;
-        let mut stack = [0.0_f64; 32];
-        let mut heap = Vec::new();
-        let buf: &mut [f64] = if n <= stack.len() {
-            &mut stack[..n]
-        } else {
-            heap.resize(n, 0.0);
-            &mut heap
-        };
+        // The breakpoints, on the stack (this runs at every candidate entry
+        // of every follower search).
+        let mut buf = [0.0_f64; 2 * MAX_PIECES + 2];
         let mut len = 0;
         let all = std::iter::once(0.0)
-            .chain(self.segments.iter().map(Segment::t1))
-            .chain(leader.segments.iter().map(Segment::t1))
+            .chain(self.segments().iter().map(Segment::t1))
+            .chain(leader.segments().iter().map(Segment::t1))
             .chain(std::iter::once(t_end));
         for t in all.filter(|t| *t >= 0.0 && *t <= t_end) {
             buf[len] = t;
@@ -224,27 +238,28 @@ impl Trajectory {
 }
 
 /// Real roots of `a·x² + b·x + c` (a linear or constant equation when `a` is
-/// zero; no roots for the zero polynomial, whose extrema are its ends).
-fn quadratic_roots(a: f64, b: f64, c: f64) -> Vec<f64> {
+/// zero; no roots for the zero polynomial, whose extrema are its ends), at
+/// most two, as an iterator that does not allocate.
+fn quadratic_roots(a: f64, b: f64, c: f64) -> impl Iterator<Item = f64> {
     const TINY: f64 = 1e-12;
-    if a.abs() < TINY {
+    let roots = if a.abs() < TINY {
         if b.abs() < TINY {
-            return Vec::new();
+            [None, None]
+        } else {
+            [Some(-c / b), None]
         }
-        return vec![-c / b];
-    }
-    let disc = b * b - 4.0 * a * c;
-    if disc < 0.0 {
-        return Vec::new();
-    }
-    let sq = disc.sqrt();
-    // The numerically stable pair of roots.
-    let q = -0.5 * (b + b.signum() * sq);
-    let mut roots = vec![q / a];
-    if q.abs() > TINY {
-        roots.push(c / q);
-    }
-    roots
+    } else {
+        let disc = b * b - 4.0 * a * c;
+        if disc < 0.0 {
+            [None, None]
+        } else {
+            let sq = disc.sqrt();
+            // The numerically stable pair of roots.
+            let q = -0.5 * (b + b.signum() * sq);
+            [Some(q / a), (q.abs() > TINY).then(|| c / q)]
+        }
+    };
+    roots.into_iter().flatten()
 }
 
 #[cfg(test)]
