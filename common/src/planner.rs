@@ -208,10 +208,10 @@ pub fn free_entry(a: &Approach, p: &Params) -> FreeEntry {
 /// zone but the order makes it wait, or nothing on the entry grid up to
 /// the search horizon satisfies the bounds and the gap to the leader.
 pub fn plan(a: &Approach, t_req: f64, leader: Option<Leader<'_>>, p: &Params) -> Option<Plan> {
-    search(a, t_req, leader, p, Search::Bisect)
+    Planner::new(a, leader, p).plan(t_req)
 }
 
-/// How [`search`] judges a follower's stop-and-go candidates.
+/// How [`Planner::search`] judges a follower's stop-and-go candidates.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Search {
     /// By their grid index, against the bisected first one that keeps the
@@ -222,109 +222,162 @@ enum Search {
     Every,
 }
 
-/// [`plan`], with the way stop-and-go candidates are judged.
-fn search(
-    a: &Approach,
-    t_req: f64,
-    leader: Option<Leader<'_>>,
-    p: &Params,
-    how: Search,
-) -> Option<Plan> {
-    let (x, v0) = (a.entry_m, a.speed_mps);
-    let occ = p.occupancy_m();
-    let mut t_req = t_req;
-    if let Some(l) = leader {
-        t_req = t_req.max(l.plan.t_in + p.follow_headway_s);
-    }
-    if x <= 0.0 {
-        return (t_req <= TOL).then(|| in_zone_plan(x, v0, occ, p));
-    }
-    let free = free_entry(a, p);
-    let v_hi = leader.map_or(p.v_max_mps, |l| l.plan.v_in.min(p.v_max_mps));
-    let v_lo = free.v_lo.min(v_hi);
-    let gap_req = leader.map(|l| p.gap_min_m.min(l.offset_m - p.length_m));
-    // A follower may not rest closer to its leader's resting place than the gap.
-    let rest_cap = leader
-        .and_then(|l| {
-            l.plan
-                .rest_position_m()
-                .map(|r| r + l.offset_m - p.length_m - gap_req.unwrap_or(0.0))
-        })
-        .unwrap_or(f64::INFINITY);
-    // The earliest sensible entry: the free-time optimum towards the entry
-    // speed nearest v0 in [v_lo, v_hi]. Without a leader this is T_free; a
-    // slower leader lowers v_hi and so can make it later. From here on the
-    // direct branch's energy only grows with the entry time.
-    let t_start = {
-        let v1 = v0.clamp(v_lo, v_hi);
-        if (v1 - v0).abs() < 1e-12 {
-            x / v0
-        } else {
-            free_profile_time(v0, v1, x)
-        }
-    };
-    let q = p.entry_time_quantum_s;
-    let horizon = t_start + p.entry_search_horizon_s;
-    // Candidates: T_free itself when the order does not delay the vehicle,
-    // then the grid points k·q after max(T_free, T_req), by integer index so
-    // that rounding can never repeat a candidate.
-    let start = t_req.max(t_start);
-    let mut k = (start / q).ceil() as i64;
-    let mut t = if t_req <= t_start {
-        t_start
-    } else {
-        (k as f64 * q).max(t_start)
-    };
-    let leader_tr = leader.map(|l| (l.plan.trajectory(), l.offset_m));
-    let check = match (&leader_tr, gap_req) {
-        (Some((tr, off)), Some(g)) => Some((tr, *off, g)),
-        _ => None,
-    };
-    let stop = stop_shape(x, v0, v_lo, rest_cap, check, p);
-    let gap_ok = |plan: &Plan| {
-        check.is_none_or(|(lead, off, g)| {
-            plan.trajectory().min_gap_to(lead, off, plan.t_out) - p.length_m >= g - TOL
-        })
-    };
-    // A stop-and-go plan that keeps the gap at entry `t` keeps it at every
-    // later entry too (see `StopAndGoGaps`), so the grid index from which
-    // it does is found by bisection, and a stop-and-go candidate is judged
-    // by its index alone. Only direct candidates need a gap check each.
-    // The result is the same as checking every candidate: an infeasible
-    // search used to make one gap check per grid point of the horizon.
-    let stop_and_go_at = |t: f64| {
-        stop.as_ref()
-            .and_then(|sh| stop_and_go_plan(sh, v0, t, occ))
-    };
-    let mut sg = StopAndGoGaps::new(k, (horizon / q).floor() as i64);
-    while t <= horizon {
-        let direct = direct_plan(x, v0, t, v_lo, v_hi, occ, p);
-        let stopping = stop_and_go_at(t);
-        // The cheaper branch first; the direct one on a tie.
-        let chosen = match (direct, stopping) {
-            (Some(d), Some(s)) => Some(if s.energy < d.energy { s } else { d }),
-            (d, s) => d.or(s),
+/// One vehicle's [`plan`] behind one leader (or none), prepared once for
+/// any required entry: its pace, its bounds and its stop-and-go shape do
+/// not depend on the entry an order requires. The solver asks the same
+/// vehicle behind the same leader for many required entries.
+#[derive(Clone, Copy, Debug)]
+pub struct Planner {
+    x: f64,
+    v0: f64,
+    occ: f64,
+    /// The entry the leader's headway requires (s), −∞ without a leader.
+    t_min: f64,
+    v_lo: f64,
+    v_hi: f64,
+    t_start: f64,
+    horizon: f64,
+    stop: Option<StopShape>,
+    /// The leader's trajectory, its offset (m) and the gap (m) to keep.
+    check: Option<(Trajectory, f64, f64)>,
+    p: Params,
+}
+
+impl Planner {
+    /// What [`plan`] needs for vehicle `a` behind `leader`, whatever the
+    /// required entry.
+    pub fn new(a: &Approach, leader: Option<Leader<'_>>, p: &Params) -> Self {
+        let (x, v0) = (a.entry_m, a.speed_mps);
+        let t_min = leader.map_or(f64::NEG_INFINITY, |l| l.plan.t_in + p.follow_headway_s);
+        let mut planner = Self {
+            x,
+            v0,
+            occ: p.occupancy_m(),
+            t_min,
+            v_lo: 0.0,
+            v_hi: 0.0,
+            t_start: 0.0,
+            horizon: 0.0,
+            stop: None,
+            check: None,
+            p: *p,
         };
-        if let Some(plan) = chosen {
-            let on_grid = t == k as f64 * q;
-            let bisect = how == Search::Bisect && check.is_some();
-            let ok = if plan.kind == PlanKind::StopAndGo && on_grid && bisect {
-                sg.keeps_gap_at(k, |j| {
-                    stop_and_go_at(j as f64 * q).is_some_and(|s| gap_ok(&s))
-                })
+        if x <= 0.0 {
+            return planner;
+        }
+        let free = free_entry(a, p);
+        let v_hi = leader.map_or(p.v_max_mps, |l| l.plan.v_in.min(p.v_max_mps));
+        let v_lo = free.v_lo.min(v_hi);
+        let gap_req = leader.map(|l| p.gap_min_m.min(l.offset_m - p.length_m));
+        // A follower may not rest closer to its leader's resting place than the gap.
+        let rest_cap = leader
+            .and_then(|l| {
+                l.plan
+                    .rest_position_m()
+                    .map(|r| r + l.offset_m - p.length_m - gap_req.unwrap_or(0.0))
+            })
+            .unwrap_or(f64::INFINITY);
+        // The earliest sensible entry: the free-time optimum towards the entry
+        // speed nearest v0 in [v_lo, v_hi]. Without a leader this is T_free; a
+        // slower leader lowers v_hi and so can make it later. From here on the
+        // direct branch's energy only grows with the entry time.
+        let t_start = {
+            let v1 = v0.clamp(v_lo, v_hi);
+            if (v1 - v0).abs() < 1e-12 {
+                x / v0
             } else {
-                gap_ok(&plan)
-            };
-            if ok {
-                return Some(plan);
+                free_profile_time(v0, v1, x)
             }
-        }
-        if t >= k as f64 * q {
-            k += 1;
-        }
-        t = k as f64 * q;
+        };
+        let check = match (leader, gap_req) {
+            (Some(l), Some(g)) => Some((l.plan.trajectory(), l.offset_m, g)),
+            _ => None,
+        };
+        planner.stop = stop_shape(
+            x,
+            v0,
+            v_lo,
+            rest_cap,
+            check.as_ref().map(|(tr, off, g)| (tr, *off, *g)),
+            p,
+        );
+        planner.v_lo = v_lo;
+        planner.v_hi = v_hi;
+        planner.t_start = t_start;
+        planner.horizon = t_start + p.entry_search_horizon_s;
+        planner.check = check;
+        planner
     }
-    None
+
+    /// The plan for a required entry `t_req` (s), as [`plan`].
+    pub fn plan(&self, t_req: f64) -> Option<Plan> {
+        self.search(t_req, Search::Bisect)
+    }
+
+    fn search(&self, t_req: f64, how: Search) -> Option<Plan> {
+        let (x, v0, occ, p) = (self.x, self.v0, self.occ, &self.p);
+        let t_req = t_req.max(self.t_min);
+        if x <= 0.0 {
+            return (t_req <= TOL).then(|| in_zone_plan(x, v0, occ, p));
+        }
+        let (v_lo, v_hi, t_start, horizon) = (self.v_lo, self.v_hi, self.t_start, self.horizon);
+        let q = p.entry_time_quantum_s;
+        // Candidates: T_free itself when the order does not delay the vehicle,
+        // then the grid points k·q after max(T_free, T_req), by integer index so
+        // that rounding can never repeat a candidate.
+        let start = t_req.max(t_start);
+        let mut k = (start / q).ceil() as i64;
+        let mut t = if t_req <= t_start {
+            t_start
+        } else {
+            (k as f64 * q).max(t_start)
+        };
+        let gap_ok = |plan: &Plan| {
+            self.check.as_ref().is_none_or(|(lead, off, g)| {
+                plan.trajectory().min_gap_to(lead, *off, plan.t_out) - p.length_m >= g - TOL
+            })
+        };
+        // A stop-and-go plan that keeps the gap at entry `t` keeps it at every
+        // later entry too (see `StopAndGoGaps`), so the grid index from which
+        // it does is found by bisection, and a stop-and-go candidate is judged
+        // by its index alone. Only direct candidates need a gap check each.
+        // The result is the same as checking every candidate: an infeasible
+        // search used to make one gap check per grid point of the horizon.
+        let stop_and_go_at = |t: f64| {
+            self.stop
+                .as_ref()
+                .and_then(|sh| stop_and_go_plan(sh, v0, t, occ))
+        };
+        let bisect = how == Search::Bisect && self.check.is_some();
+        let mut sg = StopAndGoGaps::new(k, (horizon / q).floor() as i64);
+        while t <= horizon {
+            let direct = direct_plan(x, v0, t, v_lo, v_hi, occ, p);
+            let stopping = stop_and_go_at(t);
+            // The cheaper branch first; the direct one on a tie.
+            let chosen = match (direct, stopping) {
+                (Some(d), Some(s)) => Some(if s.energy < d.energy { s } else { d }),
+                (d, s) => d.or(s),
+            };
+            if let Some(plan) = chosen {
+                let on_grid = t == k as f64 * q;
+                let ok = if plan.kind == PlanKind::StopAndGo && on_grid && bisect {
+                    sg.keeps_gap_at(k, |j| {
+                        stop_and_go_at(j as f64 * q).is_some_and(|s| gap_ok(&s))
+                    })
+                } else {
+                    gap_ok(&plan)
+                };
+                if ok {
+                    return Some(plan);
+                }
+            }
+            if t >= k as f64 * q {
+                k += 1;
+            }
+            t = k as f64 * q;
+        }
+        None
+    }
 }
 
 /// Where on the entry grid a follower's stop-and-go plan starts to keep
@@ -710,9 +763,10 @@ mod tests {
             plan: &lead,
             offset_m: spacing,
         });
+        let planner = Planner::new(&fa, leader, &params);
         Some((
-            search(&fa, t_req, leader, &params, Search::Bisect),
-            search(&fa, t_req, leader, &params, Search::Every),
+            planner.search(t_req, Search::Bisect),
+            planner.search(t_req, Search::Every),
         ))
     }
 

@@ -2,7 +2,7 @@
 //! overview in [`super`]).
 
 use super::{Problem, Solution};
-use crate::planner::Plan;
+use crate::planner::{Plan, Planner};
 
 mod dominance;
 mod incumbent;
@@ -26,6 +26,8 @@ struct Node {
 #[derive(Clone, Copy, Debug)]
 struct LeaderClass {
     plan: Plan,
+    /// Its follower's planner behind it, made on first use.
+    planner: Option<Planner>,
     /// The first follower plan remembered behind this plan, or [`NONE`].
     follow: u32,
     /// The next class of the same vehicle, or [`NONE`].
@@ -143,6 +145,9 @@ pub(super) struct Dp<'a> {
     /// Per candidate, the earliest required entry (s) known to leave it no
     /// plan when it has no leader placed (+∞ until one is known).
     no_plan_from: Vec<f64>,
+    /// Per candidate, its planner with no leader placed, made on first use
+    /// (empty until one is).
+    lone: Vec<Option<Planner>>,
     labels: Vec<Label>,
     /// Per state, its first label.
     head: Vec<u32>,
@@ -216,6 +221,7 @@ impl<'a> Dp<'a> {
             class_head: Vec::new(),
             follow: Vec::new(),
             no_plan_from: vec![f64::INFINITY; pb.candidates.len()],
+            lone: Vec::new(),
             labels: Vec::new(),
             head: Vec::new(),
             weights,

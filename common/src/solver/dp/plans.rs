@@ -1,7 +1,7 @@
 //! The plan of a lane's next vehicle after a label, remembered per leader
 //! plan.
 
-use crate::planner::{plan, Leader, Plan};
+use crate::planner::{Leader, Plan, Planner};
 
 use super::{Dp, FollowPlan, LeaderClass, NONE};
 
@@ -51,7 +51,12 @@ impl Dp<'_> {
             if t_req >= self.no_plan_from[i] {
                 return None;
             }
-            let p = plan(&pb.approaches[i], t_req, None, &pb.params);
+            if self.lone.is_empty() {
+                self.lone = vec![None; pb.candidates.len()];
+            }
+            let planner = self.lone[i]
+                .get_or_insert_with(|| Planner::new(&pb.approaches[i], None, &pb.params));
+            let p = planner.plan(t_req);
             if p.is_none() {
                 self.no_plan_from[i] = t_req;
             }
@@ -73,8 +78,13 @@ impl Dp<'_> {
             plan: &node.plan,
             offset_m: pb.leader_offset(node.vehicle, i),
         };
-        let p = plan(&pb.approaches[i], t_req, Some(leader), &pb.params);
+        // A leader's follower is always the next vehicle of its lane, so
+        // one planner per class serves every required entry.
         let c = &mut self.classes[class as usize];
+        let planner = c
+            .planner
+            .get_or_insert_with(|| Planner::new(&pb.approaches[i], Some(leader), &pb.params));
+        let p = planner.plan(t_req);
         self.follow.push(FollowPlan {
             t_req,
             plan: p,
@@ -103,6 +113,7 @@ impl Dp<'_> {
             c = self.classes.len() as u32;
             self.classes.push(LeaderClass {
                 plan: node.plan,
+                planner: None,
                 follow: NONE,
                 next: *head,
             });
