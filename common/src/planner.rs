@@ -334,7 +334,15 @@ impl Planner {
         };
         let gap_ok = |plan: &Plan| {
             self.check.as_ref().is_none_or(|(lead, off, g)| {
-                plan.trajectory().min_gap_to(lead, *off, plan.t_out) - p.length_m >= g - TOL
+                let tr = plan.trajectory();
+                let keeps = |gap: f64| gap - p.length_m >= g - TOL;
+                // The gap where the follower enters and where it leaves
+                // are two of the breakpoints `min_gap_to` looks at, to the
+                // bit: most candidates that fail, fail there, for two
+                // evaluations instead of the whole minimum.
+                keeps(tr.gap_at(lead, *off, tr.end_time()))
+                    && keeps(tr.gap_at(lead, *off, plan.t_out))
+                    && keeps(tr.min_gap_to(lead, *off, plan.t_out))
             })
         };
         // A stop-and-go plan that keeps the gap at entry `t` keeps it at every

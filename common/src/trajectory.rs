@@ -186,6 +186,13 @@ impl Trajectory {
         self.segments().iter().map(Segment::energy).sum()
     }
 
+    /// `leader(t) + offset − self(t)` (m) at time `t` (s): the distance from
+    /// this vehicle's front to its leader's, as [`Trajectory::min_gap_to`]
+    /// computes it at its breakpoints, to the bit.
+    pub fn gap_at(&self, leader: &Trajectory, offset: f64, t: f64) -> f64 {
+        leader.at(t).s + offset - self.at(t).s
+    }
+
     /// Minimum over `t ∈ [0, t_end]` of `leader(t) + offset − self(t)`, the
     /// distance (m) from this vehicle's front to its leader's front when the
     /// leader's route distance is shifted by `offset` into this vehicle's
@@ -214,7 +221,7 @@ impl Trajectory {
             }
         }
         let breaks = &breaks[..kept];
-        let gap = |t: f64| leader.at(t).s + offset - self.at(t).s;
+        let gap = |t: f64| self.gap_at(leader, offset, t);
         let mut best = gap(0.0);
         for w in breaks.windows(2) {
             let (ta, tb) = (w[0], w[1]);
