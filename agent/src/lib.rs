@@ -75,6 +75,7 @@ use zenoh::Session;
 
 pub mod guard;
 pub mod sense;
+pub mod usage;
 
 /// The agent's configuration.
 #[derive(Debug, Clone)]
@@ -310,8 +311,10 @@ pub async fn run(
 
     let mut shield_ticks: u64 = 0;
     let mut ticks: u64 = 0;
-    // each tick's decision time (µs), and the slowest one's tick
+    // each tick's decision time (µs): wall, and this thread's CPU; and
+    // the slowest one's tick
     let mut decision_us: Vec<u32> = Vec::new();
+    let mut decision_cpu_us: Vec<u32> = Vec::new();
     let mut slowest: Option<(u64, u32)> = None;
     // whether the shield held the vehicle back on the last tick
     let mut held_back = false;
@@ -345,6 +348,7 @@ pub async fn run(
         }
         // a decision's time: from its odometry to its command
         let began = Instant::now();
+        let cpu_began = usage::thread_cpu_us();
         let k = odom.k;
         let t = k as f64 * dt;
         ticks += 1;
@@ -715,7 +719,12 @@ pub async fn run(
             &Message::Command(Command { k, accel: u }),
         )
         .await?;
+        // the CPU clock's window inside the wall clock's
+        let cpu_ended = usage::thread_cpu_us();
         let took = u32::try_from(began.elapsed().as_micros()).unwrap_or(u32::MAX);
+        if let (Some(a), Some(b)) = (cpu_began, cpu_ended) {
+            decision_cpu_us.push(u32::try_from(b.saturating_sub(a)).unwrap_or(u32::MAX));
+        }
         if slowest.is_none_or(|(_, us)| took > us) {
             slowest = Some((k, took));
         }
@@ -743,24 +752,14 @@ pub async fn run(
         cfg.run_dir.join("agents").join(format!("{me}.counts.json")),
         json!({
             "rejected": rejected, "shield_ticks": shield_ticks,
-            "received": received, "ticks": ticks, "peak_rss_kb": peak_rss_kb(),
+            "received": received, "ticks": ticks, "peak_rss_kb": usage::peak_rss_kb(),
             "decision_us": decision_us,
+            "decision_cpu_us": decision_cpu_us,
             "slowest_decision": slowest.map(|(k, us)| json!({"k": k, "us": us})),
         })
         .to_string(),
     )?;
     Ok(())
-}
-
-/// This process's peak resident memory (kB), from `/proc/self/status`
-/// (`VmHWM`); `None` where that does not exist.
-fn peak_rss_kb() -> Option<u64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    status
-        .lines()
-        .find_map(|l| l.strip_prefix("VmHWM:"))
-        .and_then(|v| v.split_whitespace().next())
-        .and_then(|v| v.parse().ok())
 }
 
 async fn resubscribe(

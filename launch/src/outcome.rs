@@ -258,8 +258,12 @@ pub fn verdict(s: &Summary) -> String {
 /// `, decisions p99 … ms, max … ms` when the agents timed theirs.
 fn decision_tail(s: &Summary) -> String {
     let ms = |k: &str| s.extra.get(k).and_then(serde_json::Value::as_f64);
+    let cpu = match (ms("decision_cpu_ms_p99"), ms("decision_cpu_ms_max")) {
+        (Some(p99), Some(max)) => format!(" (CPU p99 {p99:.2} ms, max {max:.2} ms)"),
+        _ => String::new(),
+    };
     match (ms("decision_ms_p99"), ms("decision_ms_max")) {
-        (Some(p99), Some(max)) => format!(", decisions p99 {p99:.2} ms, max {max:.2} ms"),
+        (Some(p99), Some(max)) => format!(", decisions p99 {p99:.2} ms, max {max:.2} ms{cpu}"),
         _ => String::new(),
     }
 }

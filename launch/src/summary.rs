@@ -270,6 +270,9 @@ pub struct AgentCounts {
     /// Every tick's decision time (µs, from odometry to command), over all
     /// agents.
     pub decision_us: Vec<u32>,
+    /// The same decisions' CPU time (µs) on the deciding thread, over all
+    /// agents (empty where the agents could not read the clock).
+    pub decision_cpu_us: Vec<u32>,
     /// The slowest decision: its time (µs), vehicle and tick.
     pub slowest_decision: Option<(u32, String, u64)>,
 }
@@ -304,13 +307,17 @@ pub fn merge_agent_records(run_dir: &Path) -> Result<AgentCounts, String> {
             out.received += n("received").unwrap_or(0);
             out.agent_ticks += n("ticks").unwrap_or(0);
             out.peak_rss_kb.extend(n("peak_rss_kb"));
-            if let Some(a) = v.get("decision_us").and_then(Value::as_array) {
-                out.decision_us.extend(
-                    a.iter()
-                        .filter_map(Value::as_u64)
-                        .map(|us| us.min(u32::MAX as u64) as u32),
-                );
-            }
+            let times = |key: &str, into: &mut Vec<u32>| {
+                if let Some(a) = v.get(key).and_then(Value::as_array) {
+                    into.extend(
+                        a.iter()
+                            .filter_map(Value::as_u64)
+                            .map(|us| us.min(u32::MAX as u64) as u32),
+                    );
+                }
+            };
+            times("decision_us", &mut out.decision_us);
+            times("decision_cpu_us", &mut out.decision_cpu_us);
             let slow = v.get("slowest_decision");
             let us = slow.and_then(|s| s.get("us")).and_then(Value::as_u64);
             let k = slow.and_then(|s| s.get("k")).and_then(Value::as_u64);
@@ -353,21 +360,29 @@ pub fn merge_agent_records(run_dir: &Path) -> Result<AgentCounts, String> {
 }
 
 /// The tail of the agents' decision times: `decision_ms_p50`, `_p99` and
-/// `_max` over every tick of every agent, and the slowest decision's
-/// vehicle and tick (nothing when no agent decided).
+/// `_max` over every tick of every agent, the same of their CPU time
+/// (`decision_cpu_ms_…`), and the slowest decision's vehicle and tick
+/// (nothing when no agent decided).
 fn decision_times(counts: &AgentCounts) -> Vec<(String, Value)> {
     if counts.decision_us.is_empty() {
         return Vec::new();
     }
-    let mut us = counts.decision_us.clone();
-    us.sort_unstable();
-    // nearest rank, in ms to the µs
-    let ms = |q: f64| us[((us.len() - 1) as f64 * q).round() as usize] as f64 / 1000.0;
-    let mut out = vec![
-        ("decision_ms_p50".to_string(), ms(0.5).into()),
-        ("decision_ms_p99".to_string(), ms(0.99).into()),
-        ("decision_ms_max".to_string(), ms(1.0).into()),
-    ];
+    let mut out = Vec::new();
+    for (name, times) in [
+        ("decision_ms", &counts.decision_us),
+        ("decision_cpu_ms", &counts.decision_cpu_us),
+    ] {
+        if times.is_empty() {
+            continue;
+        }
+        let mut us = times.clone();
+        us.sort_unstable();
+        // nearest rank, in ms to the µs
+        let ms = |q: f64| us[((us.len() - 1) as f64 * q).round() as usize] as f64 / 1000.0;
+        out.push((format!("{name}_p50"), ms(0.5).into()));
+        out.push((format!("{name}_p99"), ms(0.99).into()));
+        out.push((format!("{name}_max"), ms(1.0).into()));
+    }
     if let Some((_, id, k)) = &counts.slowest_decision {
         out.push((
             "slowest_decision".to_string(),

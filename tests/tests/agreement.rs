@@ -90,7 +90,7 @@ fn episodes(s: &Value) -> &Vec<Value> {
 
 #[test]
 fn a_clean_lockstep_run_agrees_at_every_tick() {
-    let (s, _) = run("agreement-clean", &[]);
+    let (s, dir) = run("agreement-clean", &[]);
     assert!(
         s["pair_ticks"].as_u64().unwrap() > 100,
         "the agents held orders naming each other: {s}"
@@ -110,6 +110,41 @@ fn a_clean_lockstep_run_agrees_at_every_tick() {
         ms("decision_ms_max"),
     );
     assert!(0.0 < p50 && p50 <= p99 && p99 <= max, "{s}");
+    // And their CPU time on the deciding thread: some work, never more
+    // than the wall time of the same decision (its window lies inside;
+    // 2 µs for the two clocks' truncation to whole µs).
+    let (c50, c99, cmax) = (
+        ms("decision_cpu_ms_p50"),
+        ms("decision_cpu_ms_p99"),
+        ms("decision_cpu_ms_max"),
+    );
+    assert!(0.0 < c50 && c50 <= c99 && c99 <= cmax, "{s}");
+    assert!(
+        c50 <= p50 + 0.002 && c99 <= p99 + 0.002 && cmax <= max + 0.002,
+        "{s}"
+    );
+    let mut decisions = 0;
+    for f in std::fs::read_dir(dir.join("agents")).unwrap() {
+        let path = f.unwrap().path();
+        if !path.to_string_lossy().ends_with(".counts.json") {
+            continue;
+        }
+        let c: Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+        let (wall, cpu) = (
+            c["decision_us"].as_array().unwrap(),
+            c["decision_cpu_us"].as_array().unwrap(),
+        );
+        assert_eq!(wall.len(), cpu.len(), "{}", path.display());
+        for (w, c) in wall.iter().zip(cpu) {
+            assert!(
+                c.as_u64().unwrap() <= w.as_u64().unwrap() + 2,
+                "{}: {c} µs of CPU in {w} µs",
+                path.display()
+            );
+        }
+        decisions += wall.len();
+    }
+    assert!(decisions > 100, "{decisions} decisions timed");
     let slowest = s["slowest_decision"]["vehicle"]
         .as_str()
         .expect("slowest vehicle");
