@@ -272,7 +272,8 @@ pub async fn run(
         wanted
     };
     let mut subs: BTreeMap<(i64, i64), Subscriber<()>> = BTreeMap::new();
-    resubscribe(
+    // subscriber declarations so far, and the most cells watched at once
+    let mut declarations = resubscribe(
         &session,
         &keys,
         &sensor,
@@ -281,6 +282,7 @@ pub async fn run(
         sensing.cell_m,
     )
     .await?;
+    let mut peak_subscriptions = subs.len();
 
     // The world's clock, so that beacons stamped far from now can be told
     // apart even before this vehicle's first odometry, and so that what is
@@ -757,7 +759,9 @@ pub async fn run(
         // keep the disc and the zones ahead subscribed as it moves
         let wanted = wanted_cells(odom.s);
         if wanted.len() != subs.len() || !wanted.iter().all(|c| subs.contains_key(c)) {
-            resubscribe(&session, &keys, &sensor, &mut subs, &wanted, sensing.cell_m).await?;
+            declarations +=
+                resubscribe(&session, &keys, &sensor, &mut subs, &wanted, sensing.cell_m).await?;
+            peak_subscriptions = peak_subscriptions.max(subs.len());
         }
     }
     audit.flush()?;
@@ -771,6 +775,7 @@ pub async fn run(
         json!({
             "rejected": rejected, "shield_ticks": shield_ticks,
             "received": received, "ticks": ticks, "peak_rss_kb": usage::peak_rss_kb(),
+            "declarations": declarations, "peak_subscriptions": peak_subscriptions,
             "decision_us": decision_us,
             "decision_cpu_us": decision_cpu_us,
             "slowest_decision": slowest.map(|(k, us)| json!({"k": k, "us": us})),
@@ -787,7 +792,8 @@ async fn resubscribe(
     subs: &mut BTreeMap<(i64, i64), Subscriber<()>>,
     wanted: &BTreeSet<(i64, i64)>,
     cell_m: f64,
-) -> Result<(), AgentError> {
+) -> Result<usize, AgentError> {
+    let mut declared = 0;
     if subs.keys().any(|c| !wanted.contains(c)) {
         subs.retain(|c, _| wanted.contains(c));
         if let Ok(mut sn) = sensor.lock() {
@@ -810,6 +816,7 @@ async fn resubscribe(
             .await
             .map_err(bus)?;
         subs.insert((cx, cy), sub);
+        declared += 1;
     }
-    Ok(())
+    Ok(declared)
 }

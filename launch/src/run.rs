@@ -683,6 +683,10 @@ pub async fn run(
     let wall_s = started.elapsed().as_secs_f64();
     let mut extra = BTreeMap::new();
     extra.insert("peak_processes".to_owned(), serde_json::json!(peak + 1));
+    if let Some(cpu) = own_cpu_s() {
+        // the launcher's own process: its embedded router, mostly
+        extra.insert("launcher_cpu_s".to_owned(), serde_json::json!(cpu));
+    }
     let mut summary = summarize(&run_dir, &manifest, wall_s, extra)
         .map_err(|e| format!("merging the run record: {e}"))?;
     summary.lost_causes = summary
@@ -730,4 +734,15 @@ pub async fn run(
 fn died_event(t: f64, tick_s: f64, id: &str, cause: &str) -> serde_json::Value {
     let k = (t / tick_s).round() as u64;
     serde_json::json!({"k": k, "t": t, "event": "agent_died", "id": id, "cause": cause})
+}
+
+/// This process's CPU time so far (s, user and system), from
+/// `/proc/self/stat` (fields 14 and 15, in the kernel's fixed user-space
+/// tick of 1/100 s); `None` where that does not exist.
+fn own_cpu_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // the command name, in parentheses, may hold spaces: count from after it
+    let fields: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
+    let ticks = |i: usize| fields.get(i)?.parse::<u64>().ok();
+    Some((ticks(11)? + ticks(12)?) as f64 / 100.0)
 }

@@ -267,6 +267,10 @@ pub struct AgentCounts {
     pub agent_ticks: u64,
     /// Each agent's peak resident memory (kB).
     pub peak_rss_kb: Vec<u64>,
+    /// Beacon subscriber declarations, over all agents.
+    pub declarations: u64,
+    /// Each agent's most cells watched at once.
+    pub peak_subscriptions: Vec<u64>,
     /// Every tick's decision time (µs, from odometry to command), over all
     /// agents.
     pub decision_us: Vec<u32>,
@@ -307,6 +311,8 @@ pub fn merge_agent_records(run_dir: &Path) -> Result<AgentCounts, String> {
             out.received += n("received").unwrap_or(0);
             out.agent_ticks += n("ticks").unwrap_or(0);
             out.peak_rss_kb.extend(n("peak_rss_kb"));
+            out.declarations += n("declarations").unwrap_or(0);
+            out.peak_subscriptions.extend(n("peak_subscriptions"));
             let times = |key: &str, into: &mut Vec<u32>| {
                 if let Some(a) = v.get(key).and_then(Value::as_array) {
                     into.extend(
@@ -645,6 +651,22 @@ pub fn summarize(
         extra.insert(
             "agent_peak_rss_mb_median".into(),
             ((median as f64 / 1024.0 * 10.0).round() / 10.0).into(),
+        );
+    }
+    // what the agents listened to: cells watched at once (each agent's
+    // peak), and declarations per agent per simulated second
+    let mut subs = counts.peak_subscriptions.clone();
+    subs.sort_unstable();
+    if let (Some(&max), Some(&median)) = (subs.last(), subs.get(subs.len() / 2)) {
+        extra.insert("subscriptions_per_agent_max".into(), max.into());
+        extra.insert("subscriptions_per_agent_median".into(), median.into());
+    }
+    let agent_s = counts.agent_ticks as f64 * m.scenario.params.tick_s;
+    if agent_s > 0.0 {
+        let rate = counts.declarations as f64 / agent_s;
+        extra.insert(
+            "declarations_per_agent_s".into(),
+            ((rate * 1000.0).round() / 1000.0).into(),
         );
     }
     let mut rejected: BTreeMap<String, u64> = world

@@ -469,6 +469,16 @@ fn a_street_grid_run_is_safe_and_every_vehicle_leaves() {
     assert_eq!(s["violations"], 0, "{s}");
     assert_eq!(s["completed"], s["vehicles"], "{s}");
     assert!(s["vehicles"].as_u64().unwrap() >= 5, "{s}");
+    // what the agents listened to, and what the router cost, are recorded
+    let n = |k: &str| s[k].as_f64().unwrap_or_else(|| panic!("{k} in {s}"));
+    assert!(n("subscriptions_per_agent_median") >= 1.0, "{s}");
+    assert!(
+        n("subscriptions_per_agent_max") >= n("subscriptions_per_agent_median"),
+        "{s}"
+    );
+    // moving vehicles re-declare: more than their first declarations
+    assert!(n("declarations_per_agent_s") > 0.0, "{s}");
+    assert!(n("launcher_cpu_s") > 0.0, "{s}");
     // some vehicle turned at its second junction (and left, as all did)
     let manifest: serde_json::Value =
         serde_json::from_slice(&std::fs::read(run_dir.join("manifest.json")).unwrap()).unwrap();
