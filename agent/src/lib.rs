@@ -1,13 +1,10 @@
 //! The agent process: one vehicle's driver.
 //!
 //! [`run`] declares, in this order: one beacon subscriber per visible cell
-//! (the disc around the vehicle, and the neighbourhood of each conflict
-//! point of its route from `horizon_m + radius_m` before the point until
-//! its rear has left the zone, plus a margin of one cell), its odometry
-//! subscriber, and then its liveliness token — so that by the time the
-//! world sees the token and inserts the vehicle, the agent already hears
-//! its neighbours. As it moves it re-declares them, and forgets what it
-//! last heard in a cell it stopped watching.
+//! (the disc around the vehicle and the neighbourhood of every conflict
+//! point on its route, plus a margin of one cell), its odometry subscriber,
+//! and then its liveliness token — so that by the time the world sees the
+//! token and inserts the vehicle, the agent already hears its neighbours.
 //!
 //! On each odometry message for tick `k` it:
 //! 1. takes the snapshot of beacons stamped `k − 1` (its own included: it
@@ -243,45 +240,24 @@ pub async fn run(
     let v_des = arrival.speed_mps.clamp(p.v_cross_mps, p.v_max_mps);
     tracing::info!(id = %me, route, seed = m.seed, "agent starting");
 
-    // 1. Beacon subscriptions: the disc about the vehicle, and the cells
-    // about each conflict point of its route from `LISTEN_AHEAD` before it
-    // until its rear has left the zone (`wanted_cells`).
+    // 1. Beacon subscriptions: the zone-centred cells are fixed for the run.
     let sensor = Arc::new(Mutex::new(Sensor::new(me.clone(), m, road.routes.clone())));
-    let zone_cells: Vec<(&RouteZone, Vec<(i64, i64)>)> = my_zones
-        .iter()
-        .map(|z| {
-            let pt = &road.points[z.zone];
-            (
-                z,
-                cells_within(pt.x, pt.y, sensing.horizon_m, sensing.cell_m),
-            )
-        })
-        .collect();
-    let wanted_cells = |s: f64| {
-        let at = path.pose_at(s).position;
-        let mut wanted: BTreeSet<(i64, i64)> =
-            cells_within(at.x, at.y, sensing.radius_m, sensing.cell_m)
-                .into_iter()
-                .collect();
-        for (z, cells) in &zone_cells {
-            let ahead = z.member.at - s <= sensing.horizon_m + sensing.radius_m;
-            if ahead && s - p.length_m < z.member.exit {
-                wanted.extend(cells.iter().copied());
-            }
-        }
-        wanted
-    };
+    let mut fixed_cells: BTreeSet<(i64, i64)> = BTreeSet::new();
+    for z in &my_zones {
+        let pt = &road.points[z.zone];
+        fixed_cells.extend(cells_within(pt.x, pt.y, sensing.horizon_m, sensing.cell_m));
+    }
     let mut subs: BTreeMap<(i64, i64), Subscriber<()>> = BTreeMap::new();
-    // subscriber declarations so far, and the most cells watched at once
-    let mut declarations = resubscribe(
-        &session,
-        &keys,
-        &sensor,
-        &mut subs,
-        &wanted_cells(0.0),
+    let start = path.pose_at(0.0).position;
+    let mut wanted = fixed_cells.clone();
+    wanted.extend(cells_within(
+        start.x,
+        start.y,
+        sensing.radius_m,
         sensing.cell_m,
-    )
-    .await?;
+    ));
+    // subscriber declarations so far, and the most cells watched at once
+    let mut declarations = resubscribe(&session, &keys, &sensor, &mut subs, &wanted).await?;
     let mut peak_subscriptions = subs.len();
 
     // The world's clock, so that beacons stamped far from now can be told
@@ -756,11 +732,16 @@ pub async fn run(
         }
         decision_us.push(took);
         own_last = Some(beacon);
-        // keep the disc and the zones ahead subscribed as it moves
-        let wanted = wanted_cells(odom.s);
+        // keep the disc around the vehicle subscribed as it moves
+        let mut wanted = fixed_cells.clone();
+        wanted.extend(cells_within(
+            pose.position.x,
+            pose.position.y,
+            sensing.radius_m,
+            sensing.cell_m,
+        ));
         if wanted.len() != subs.len() || !wanted.iter().all(|c| subs.contains_key(c)) {
-            declarations +=
-                resubscribe(&session, &keys, &sensor, &mut subs, &wanted, sensing.cell_m).await?;
+            declarations += resubscribe(&session, &keys, &sensor, &mut subs, &wanted).await?;
             peak_subscriptions = peak_subscriptions.max(subs.len());
         }
     }
@@ -791,15 +772,9 @@ async fn resubscribe(
     sensor: &Arc<Mutex<Sensor>>,
     subs: &mut BTreeMap<(i64, i64), Subscriber<()>>,
     wanted: &BTreeSet<(i64, i64)>,
-    cell_m: f64,
 ) -> Result<usize, AgentError> {
     let mut declared = 0;
-    if subs.keys().any(|c| !wanted.contains(c)) {
-        subs.retain(|c, _| wanted.contains(c));
-        if let Ok(mut sn) = sensor.lock() {
-            sn.forget_outside(wanted, cell_m);
-        }
-    }
+    subs.retain(|c, _| wanted.contains(c));
     for &(cx, cy) in wanted {
         if subs.contains_key(&(cx, cy)) {
             continue;

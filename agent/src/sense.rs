@@ -21,7 +21,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::time::{Duration, Instant};
 
 use etiquette_common::faults::{BurstState, Fate, Faults};
-use etiquette_common::keys::{cell_of, Keys};
+use etiquette_common::keys::Keys;
 use etiquette_common::road::Route;
 use etiquette_common::run::{ClockMode, Manifest};
 use etiquette_common::turns::STILL_M;
@@ -352,30 +352,6 @@ impl Sensor {
                 mine.pop_first();
             }
             self.last_delivery = Some(self.last_delivery.map_or(k, |l| l.max(k)));
-        }
-    }
-
-    /// Forgets every other vehicle whose freshest beacon was heard in a cell
-    /// outside `cells` (of side `cell_m`): the agent stopped listening
-    /// there because nothing there can matter to it any more (the zones it
-    /// watched there are behind it), so what it last heard there must not
-    /// stay known and age into a vehicle that might be anywhere.
-    pub fn forget_outside(&mut self, cells: &BTreeSet<(i64, i64)>, cell_m: f64) {
-        let me = self.me.clone();
-        let gone: Vec<VehicleId> = self
-            .heard
-            .iter()
-            .filter(|(id, _)| **id != me)
-            .filter(|(_, by_k)| {
-                by_k.values()
-                    .next_back()
-                    .is_some_and(|b| !cells.contains(&cell_of(b.x, b.y, cell_m)))
-            })
-            .map(|(id, _)| id.clone())
-            .collect();
-        for id in gone {
-            self.heard.remove(&id);
-            self.still.remove(&id);
         }
     }
 
