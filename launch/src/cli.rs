@@ -512,7 +512,7 @@ pub fn main_entry() -> ExitCode {
                 Ok(rt) => rt,
                 Err(e) => return fail(e),
             };
-            match rt.block_on(run(opts, ctrl_c())) {
+            match rt.block_on(run(opts, interrupted())) {
                 Ok(out) => {
                     sayln!("{}", crate::outcome::verdict(&out.summary));
                     sayln!("run directory: {}", out.run_dir.display());
@@ -610,7 +610,7 @@ pub fn main_entry() -> ExitCode {
                 Ok(rt) => rt,
                 Err(e) => return fail(e),
             };
-            match rt.block_on(sweep(opts, ctrl_c())) {
+            match rt.block_on(sweep(opts, interrupted())) {
                 Ok(out) => {
                     let t = out.tally();
                     match std::fs::read_to_string(&out.md) {

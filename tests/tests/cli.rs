@@ -133,6 +133,59 @@ fn a_closed_stdout_is_not_a_panic() {
     assert!(dir.join("summary.json").is_file() && dir.join("report.html").is_file());
 }
 
+/// `kill -TERM` on the launcher mid-run (how a service manager or a CI
+/// timeout stops it): it stops its world and agents before it exits, and
+/// leaves no process of the run behind.
+#[test]
+fn a_terminated_run_leaves_no_process_behind() {
+    use std::process::{Command, Stdio};
+    use std::time::{Duration, Instant};
+    let dir = scratch("terminated");
+    let mut child = Command::new(support::BIN)
+        .args([
+            "run",
+            "scenarios/cross-paper.toml",
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .current_dir(repo())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let pid = child.id().to_string();
+    let needle = dir.to_str().unwrap().to_owned();
+    // wait for the run's agents to be up (a process of the run directory
+    // besides the world), with a deadline
+    let up_by = Instant::now() + RUN_DEADLINE;
+    while leftovers(&needle).len() < 2 {
+        if Instant::now() > up_by || child.try_wait().unwrap().is_some() {
+            let _ = Command::new("kill").args(["-9", &pid]).status();
+            panic!("no agents came up within {RUN_DEADLINE:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(Command::new("kill")
+        .args(["-TERM", &pid])
+        .status()
+        .unwrap()
+        .success());
+    let gone_by = Instant::now() + Duration::from_secs(30);
+    let status = loop {
+        if let Some(st) = child.try_wait().unwrap() {
+            break st;
+        }
+        if Instant::now() > gone_by {
+            let _ = Command::new("kill").args(["-9", &pid]).status();
+            panic!("the launcher did not exit within 30 s of SIGTERM");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert_ne!(status.code(), Some(0), "an interrupted run is no success");
+    let left = leftovers(&needle);
+    assert!(left.is_empty(), "left behind: {left:?}");
+}
+
 #[test]
 fn lockstep_runs_are_reproducible() {
     let (a, b) = (scratch("det-a"), scratch("det-b"));
