@@ -249,21 +249,21 @@ impl Planner {
     pub fn new(a: &Approach, leader: Option<Leader<'_>>, p: &Params) -> Self {
         let (x, v0) = (a.entry_m, a.speed_mps);
         let t_min = leader.map_or(f64::NEG_INFINITY, |l| l.plan.t_in + p.follow_headway_s);
-        let mut planner = Self {
-            x,
-            v0,
-            occ: p.occupancy_m(),
-            t_min,
-            v_lo: 0.0,
-            v_hi: 0.0,
-            t_start: 0.0,
-            horizon: 0.0,
-            stop: None,
-            check: None,
-            p: *p,
-        };
         if x <= 0.0 {
-            return planner;
+            // inside the zone: `search` plans it there and needs nothing else
+            return Self {
+                x,
+                v0,
+                occ: p.occupancy_m(),
+                t_min,
+                v_lo: 0.0,
+                v_hi: 0.0,
+                t_start: 0.0,
+                horizon: 0.0,
+                stop: None,
+                check: None,
+                p: *p,
+            };
         }
         let free = free_entry(a, p);
         let v_hi = leader.map_or(p.v_max_mps, |l| l.plan.v_in.min(p.v_max_mps));
@@ -293,7 +293,7 @@ impl Planner {
             (Some(l), Some(g)) => Some((l.plan.trajectory(), l.offset_m, g)),
             _ => None,
         };
-        planner.stop = stop_shape(
+        let stop = stop_shape(
             x,
             v0,
             v_lo,
@@ -301,12 +301,19 @@ impl Planner {
             check.as_ref().map(|(tr, off, g)| (tr, *off, *g)),
             p,
         );
-        planner.v_lo = v_lo;
-        planner.v_hi = v_hi;
-        planner.t_start = t_start;
-        planner.horizon = t_start + p.entry_search_horizon_s;
-        planner.check = check;
-        planner
+        Self {
+            x,
+            v0,
+            occ: p.occupancy_m(),
+            t_min,
+            v_lo,
+            v_hi,
+            t_start,
+            horizon: t_start + p.entry_search_horizon_s,
+            stop,
+            check,
+            p: *p,
+        }
     }
 
     /// The plan for a required entry `t_req` (s), as [`plan`].
@@ -338,7 +345,7 @@ impl Planner {
                 let keeps = |gap: f64| gap - p.length_m >= g - TOL;
                 // The gap where the follower enters and where it leaves
                 // are two of the breakpoints `min_gap_to` looks at, to the
-                // bit: most candidates that fail, fail there, for two
+                // bit: a candidate that fails there is rejected for two
                 // evaluations instead of the whole minimum.
                 keeps(tr.gap_at(lead, *off, tr.end_time()))
                     && keeps(tr.gap_at(lead, *off, plan.t_out))

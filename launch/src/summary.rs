@@ -424,6 +424,14 @@ fn mean(v: &[f64]) -> f64 {
     }
 }
 
+/// The median (the upper one of an even count) and the largest of `v`;
+/// `None` when empty.
+fn median_and_max(v: &[u64]) -> Option<(u64, u64)> {
+    let mut v = v.to_vec();
+    v.sort_unstable();
+    Some((*v.get(v.len() / 2)?, *v.last()?))
+}
+
 /// The 95th percentile of sorted `v` (nearest rank; 0 when empty).
 fn p95_of(v: &[f64]) -> f64 {
     if v.is_empty() {
@@ -641,9 +649,7 @@ pub fn summarize(
     {
         extra.insert("world_tick_ms".into(), phases.clone());
     }
-    let mut rss = counts.peak_rss_kb.clone();
-    rss.sort_unstable();
-    if let (Some(&max), Some(&median)) = (rss.last(), rss.get(rss.len() / 2)) {
+    if let Some((median, max)) = median_and_max(&counts.peak_rss_kb) {
         extra.insert(
             "agent_peak_rss_mb_max".into(),
             ((max as f64 / 1024.0 * 10.0).round() / 10.0).into(),
@@ -655,9 +661,7 @@ pub fn summarize(
     }
     // what the agents listened to: cells watched at once (each agent's
     // peak), and declarations per agent per simulated second
-    let mut subs = counts.peak_subscriptions.clone();
-    subs.sort_unstable();
-    if let (Some(&max), Some(&median)) = (subs.last(), subs.get(subs.len() / 2)) {
+    if let Some((median, max)) = median_and_max(&counts.peak_subscriptions) {
         extra.insert("subscriptions_per_agent_max".into(), max.into());
         extra.insert("subscriptions_per_agent_median".into(), median.into());
     }

@@ -529,8 +529,18 @@ fn a_street_grid_run_is_safe_and_every_vehicle_leaves() {
         n("subscriptions_per_agent_max") >= n("subscriptions_per_agent_median"),
         "{s}"
     );
-    // moving vehicles re-declare: more than their first declarations
     assert!(n("declarations_per_agent_s") > 0.0, "{s}");
+    // moving vehicles re-declare: some agent declared more subscribers in
+    // all than it ever held at once
+    let redeclared = std::fs::read_dir(run_dir.join("agents"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.to_string_lossy().ends_with(".counts.json"))
+        .any(|p| {
+            let c: Value = serde_json::from_slice(&std::fs::read(&p).unwrap()).unwrap();
+            c["declarations"].as_u64().unwrap() > c["peak_subscriptions"].as_u64().unwrap()
+        });
+    assert!(redeclared, "no agent re-declared a subscription: {s}");
     assert!(n("launcher_cpu_s") > 0.0, "{s}");
     // some vehicle turned at its second junction (and left, as all did)
     let manifest: serde_json::Value =

@@ -145,8 +145,7 @@ pub(super) struct Dp<'a> {
     /// Per candidate, the earliest required entry (s) known to leave it no
     /// plan when it has no leader placed (+∞ until one is known).
     no_plan_from: Vec<f64>,
-    /// Per candidate, its planner with no leader placed, made on first use
-    /// (empty until one is).
+    /// Per candidate, its planner with no leader placed, made on first use.
     lone: Vec<Option<Planner>>,
     labels: Vec<Label>,
     /// Per state, its first label.
@@ -221,7 +220,7 @@ impl<'a> Dp<'a> {
             class_head: Vec::new(),
             follow: Vec::new(),
             no_plan_from: vec![f64::INFINITY; pb.candidates.len()],
-            lone: Vec::new(),
+            lone: vec![None; pb.candidates.len()],
             labels: Vec::new(),
             head: Vec::new(),
             weights,

@@ -51,9 +51,6 @@ impl Dp<'_> {
             if t_req >= self.no_plan_from[i] {
                 return None;
             }
-            if self.lone.is_empty() {
-                self.lone = vec![None; pb.candidates.len()];
-            }
             let planner = self.lone[i]
                 .get_or_insert_with(|| Planner::new(&pb.approaches[i], None, &pb.params));
             let p = planner.plan(t_req);
