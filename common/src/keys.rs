@@ -88,6 +88,12 @@ impl Keys {
         format!("{}/cell/{cx}/{cy}/{id}", self.base)
     }
 
+    /// A vehicle's beacons in any cell (what an access-control list lets
+    /// it put).
+    pub fn beacon_any_cell(&self, id: &VehicleId) -> String {
+        format!("{}/cell/*/*/{id}", self.base)
+    }
+
     /// Every beacon in cell `(cx, cy)`.
     pub fn cell(&self, cx: i64, cy: i64) -> String {
         format!("{}/cell/{cx}/{cy}/*", self.base)

@@ -53,6 +53,31 @@ pub enum ClockMode {
     Realtime,
 }
 
+/// Who may speak on a run's bus.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BusSecurity {
+    /// Per-run credentials for every process and an access-control list,
+    /// default deny: each vehicle speaks only as itself (the default).
+    Secured,
+    /// Open: anyone who reaches the router may publish anything (for
+    /// external routers and tools that bring their own). Runs recorded
+    /// before bus security existed were open, so a manifest without the
+    /// field reads as this.
+    #[default]
+    Insecure,
+}
+
+impl BusSecurity {
+    /// `secured` or `insecure`, as the manifest and the verdict say it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            BusSecurity::Secured => "secured",
+            BusSecurity::Insecure => "insecure",
+        }
+    }
+}
+
 /// `manifest.json`: the run's inputs.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Manifest {
@@ -70,6 +95,10 @@ pub struct Manifest {
     pub prefix: String,
     /// Version of the software that ran it.
     pub version: String,
+    /// Whether the bus was secured (credentials and an access-control
+    /// list) or open. The credentials themselves are never in the manifest.
+    #[serde(default)]
+    pub bus: BusSecurity,
 }
 
 /// How long (s of simulated time) before its arrival an agent must be up —

@@ -1,6 +1,10 @@
 //! One place where bus arguments become a `zenoh::Config`.
 
+use std::path::Path;
+
 use zenoh::Config;
+
+use crate::security::Credential;
 
 /// How a process reaches the bus.
 #[derive(Debug, Clone)]
@@ -74,11 +78,56 @@ pub fn config(mode: &BusMode) -> Result<Config, String> {
     Ok(c)
 }
 
+/// Authenticates as `credential` (zenoh's `usrpwd`). The user and the
+/// password go in as one object: inserting the user alone opens with
+/// authentication silently off.
+pub fn authenticate(c: &mut Config, credential: &Credential) -> Result<(), String> {
+    let value = serde_json::json!({"user": credential.user, "password": credential.password()});
+    c.insert_json5("transport/auth/usrpwd", &value.to_string())
+        // zenoh's message could quote the value: name the user only
+        .map_err(|_| {
+            format!(
+                "zenoh config transport/auth/usrpwd: rejected for user {}",
+                credential.user
+            )
+        })
+}
+
+/// Makes a router admit only the users of `dictionary` (a file of
+/// `user:password` lines, read once when the session opens) and judge
+/// every client link by `acl` (zenoh's `access_control`).
+pub fn guard(c: &mut Config, dictionary: &Path, acl: &serde_json::Value) -> Result<(), String> {
+    let file =
+        serde_json::to_string(&dictionary.display().to_string()).map_err(|e| e.to_string())?;
+    c.insert_json5("transport/auth/usrpwd/dictionary_file", &file)
+        .map_err(|e| format!("zenoh config transport/auth/usrpwd/dictionary_file = {file}: {e}"))?;
+    c.insert_json5("access_control", &acl.to_string())
+        .map_err(|e| format!("zenoh config access_control: {e}"))
+}
+
 /// Opens a session.
 pub async fn open(mode: &BusMode) -> Result<zenoh::Session, String> {
-    zenoh::open(config(mode)?)
+    open_config(config(mode)?).await
+}
+
+/// Opens a session on a prepared configuration.
+pub async fn open_config(c: Config) -> Result<zenoh::Session, String> {
+    zenoh::open(c)
         .await
         .map_err(|e| format!("cannot open the zenoh session: {e}"))
+}
+
+/// Opens a client session of these routers, authenticated when a
+/// credential is given (a secured run's world or agent).
+pub async fn open_client(
+    connect: Vec<String>,
+    credential: Option<&Credential>,
+) -> Result<zenoh::Session, String> {
+    let mut c = config(&BusMode::Client(connect))?;
+    if let Some(cred) = credential {
+        authenticate(&mut c, cred)?;
+    }
+    open_config(c).await
 }
 
 /// A free TCP port on 127.0.0.1, found by binding port 0.

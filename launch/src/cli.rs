@@ -13,7 +13,8 @@ use etiquette_common::solver::Method;
 use etiquette_common::VehicleId;
 
 use crate::bus::{self, BusMode};
-use crate::run::{run, DriverOverrides, FaultOverrides, RunOptions};
+use crate::run::{run, DriverOverrides, FaultOverrides, RunOptions, Security};
+use crate::security::Credential;
 use crate::solve::{solve_file, SolveOptions};
 use crate::sweep::{parse_seeds, sweep, SweepOptions};
 
@@ -70,9 +71,20 @@ enum Command {
         /// Endpoint for the embedded router (default: a free port on 127.0.0.1).
         #[arg(long, value_name = "ENDPOINT")]
         listen: Option<String>,
-        /// External zenoh routers to use instead of the embedded one.
+        /// External zenoh routers to use instead of the embedded one (needs
+        /// --insecure: the launcher secures only its own router).
         #[arg(long, value_name = "ENDPOINT")]
         connect: Vec<String>,
+        /// An open bus: anyone who reaches the router may publish anything.
+        /// By default a run is secured: every process has its own
+        /// credential and may speak only as itself.
+        #[arg(long)]
+        insecure: bool,
+        /// The credential an outside tool attaches with: it may hear
+        /// everything of the run and publish nothing. Default: a generated
+        /// one, printed once and written to <run dir>/bus/observer (0600).
+        #[arg(long, value_name = "USER:PASSWORD", value_parser = parse_credential, conflicts_with = "insecure")]
+        observer: Option<Credential>,
         /// Run directory (default: runs/<scenario>-<seed>).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -129,6 +141,9 @@ enum Command {
         duplicate: Option<f64>,
         #[command(flatten)]
         drivers: DriverArgs,
+        /// Every run on an open bus instead of a secured one.
+        #[arg(long)]
+        insecure: bool,
     },
     /// Run a zenoh router: the one a run's processes reach across hosts,
     /// each host's router linked to the others (`--connect`). Multicast
@@ -330,11 +345,21 @@ fn parse_timeout(s: &str) -> Result<f64, String> {
     }
 }
 
+/// zenoh's API logs its whole configuration at debug level (`Config:
+/// {..}`, the usrpwd password in clear) and at trace when it scouts: held
+/// at warn whatever `RUST_LOG` says, so that no log holds a credential.
+const NO_CONFIG_IN_LOGS: &str = "zenoh::api=warn";
+
+fn parse_credential(s: &str) -> Result<Credential, String> {
+    Credential::parse(s)
+}
+
 /// Warnings only: a sweep's progress lines are what a person reads.
 fn init_tracing_quiet() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
         tracing_subscriber::EnvFilter::new("warn,zenoh=error,zenoh::net::routing::hat=off")
     });
+    let filter = filter.add_directive(NO_CONFIG_IN_LOGS.parse().expect("a valid directive"));
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
@@ -346,6 +371,7 @@ fn init_tracing() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
         tracing_subscriber::EnvFilter::new("info,zenoh=warn,zenoh::net::routing::hat=off")
     });
+    let filter = filter.add_directive(NO_CONFIG_IN_LOGS.parse().expect("a valid directive"));
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
@@ -482,6 +508,8 @@ pub fn main_entry() -> ExitCode {
             policy,
             listen,
             connect,
+            insecure,
+            observer,
             out,
             faults,
             drivers,
@@ -507,6 +535,11 @@ pub fn main_entry() -> ExitCode {
                 agent_timeout: Duration::from_secs_f64(agent_timeout_s),
                 progress: true,
                 drivers: drivers.overrides(),
+                security: if insecure {
+                    Security::Insecure
+                } else {
+                    Security::Secured { observer }
+                },
             };
             let rt = match runtime(2) {
                 Ok(rt) => rt,
@@ -580,6 +613,7 @@ pub fn main_entry() -> ExitCode {
             reorder,
             duplicate,
             drivers,
+            insecure,
         } => {
             init_tracing_quiet();
             let name = scenario
@@ -605,6 +639,7 @@ pub fn main_entry() -> ExitCode {
                 },
                 agent_timeout: Duration::from_secs_f64(agent_timeout_s),
                 drivers: drivers.overrides(),
+                insecure,
             };
             let rt = match runtime(2) {
                 Ok(rt) => rt,
@@ -646,7 +681,8 @@ pub fn main_entry() -> ExitCode {
                 Err(e) => return fail(e),
             };
             let result = rt.block_on(async move {
-                let session = bus::open(&BusMode::Client(connect)).await?;
+                let credential = Credential::from_env()?;
+                let session = bus::open_client(connect, credential.as_ref()).await?;
                 let cfg = etiquette_world::WorldConfig {
                     manifest,
                     run_dir,
@@ -679,7 +715,8 @@ pub fn main_entry() -> ExitCode {
                 Err(e) => return fail(e),
             };
             let result = rt.block_on(async move {
-                let session = bus::open(&BusMode::Client(connect)).await?;
+                let credential = Credential::from_env()?;
+                let session = bus::open_client(connect, credential.as_ref()).await?;
                 let xi = xi.unwrap_or_else(|| {
                     manifest
                         .scenario

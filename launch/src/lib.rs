@@ -23,6 +23,7 @@ pub mod mcap_export;
 pub mod outcome;
 pub mod report;
 pub mod run;
+pub mod security;
 pub mod solve;
 pub mod summary;
 pub mod sweep;

@@ -234,7 +234,7 @@ fn headline(outcome: Outcome, pairwise: Option<f64>, vehicles: usize) -> &'stati
 pub fn verdict(s: &Summary) -> String {
     let headline = headline(s.outcome, s.pairwise_agreement, s.vehicles);
     format!(
-        "{}{}: {} vehicles, {} completed, {} violations, min separation {}, pairwise agreement {} ({} episodes), group {}, commit agreement {}, throughput {:.0} veh/h, mean delay {:.2} s, mean batch {:.2} (seed {}, {:.1} s wall for {:.1} s simulated{})",
+        "{}{}: {} vehicles, {} completed, {} violations, min separation {}, pairwise agreement {} ({} episodes), group {}, commit agreement {}, throughput {:.0} veh/h, mean delay {:.2} s, mean batch {:.2} (seed {}{}, {:.1} s wall for {:.1} s simulated{})",
         headline,
         reason(s),
         s.vehicles,
@@ -249,10 +249,19 @@ pub fn verdict(s: &Summary) -> String {
         s.mean_delay_s,
         s.mean_batch_length,
         s.seed,
+        bus_mode(s),
         s.wall_s,
         s.sim_s,
         decision_tail(s)
     )
+}
+
+/// `, bus secured` or `, bus insecure`, as the run recorded it.
+fn bus_mode(s: &Summary) -> String {
+    s.extra
+        .get("bus")
+        .and_then(serde_json::Value::as_str)
+        .map_or(String::new(), |b| format!(", bus {b}"))
 }
 
 /// `, decisions p99 … ms, max … ms` when the agents timed theirs.

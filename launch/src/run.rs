@@ -27,7 +27,8 @@ use etiquette_common::consensus::Policy;
 use etiquette_common::faults::{Burst, Crash, Faults, Partition};
 use etiquette_common::keys::{valid_run_prefix, Keys};
 use etiquette_common::run::{
-    agent_ready_lead_s, agent_wanted, ClockMode, Manifest, RunRoad, AGENTS_QUEUED_PER_LANE,
+    agent_ready_lead_s, agent_wanted, BusSecurity, ClockMode, Manifest, RunRoad,
+    AGENTS_QUEUED_PER_LANE,
 };
 use etiquette_common::scenario::{Drivers, Scenario};
 use etiquette_common::wire::{self, Message};
@@ -36,6 +37,7 @@ use tokio::sync::mpsc;
 
 use crate::bus::{self, BusMode};
 use crate::outcome::{classify, Evidence, Outcome};
+use crate::security::{Credential, RunSecurity};
 use crate::summary::{summarize, Summary};
 
 /// Simulated seconds by which an agent is started before the world needs
@@ -67,6 +69,22 @@ pub struct RunOptions {
     pub progress: bool,
     /// Drivers that override the scenario's `[drivers]`.
     pub drivers: DriverOverrides,
+    /// Who may speak on the bus.
+    pub security: Security,
+}
+
+/// Who may speak on a run's bus (`--insecure`, `--observer`).
+#[derive(Debug, Clone)]
+pub enum Security {
+    /// Per-run credentials and an access-control list on the embedded
+    /// router (the default); an outside tool attaches as the observer,
+    /// given or generated.
+    Secured {
+        /// The observer's credential (`--observer USER:PASSWORD`).
+        observer: Option<Credential>,
+    },
+    /// Open, as with external routers.
+    Insecure,
 }
 
 /// `[drivers]` fields given on the command line: each one set replaces the
@@ -243,10 +261,21 @@ fn zenoh_runtime() -> String {
     std::env::var("ZENOH_RUNTIME").unwrap_or_else(|_| CHILD_ZENOH_RUNTIME.to_owned())
 }
 
-fn spawn_child(exe: &Path, args: &[String], log: &Path) -> Result<Child, RunError> {
+/// Starts a child with its credential, if any, in its environment: never
+/// on its command line, which other users can read.
+fn spawn_child(
+    exe: &Path,
+    args: &[String],
+    log: &Path,
+    credential: Option<&Credential>,
+) -> Result<Child, RunError> {
     let log_file =
         std::fs::File::create(log).map_err(|e| format!("cannot create {}: {e}", log.display()))?;
-    Command::new(exe)
+    let mut command = Command::new(exe);
+    if let Some(c) = credential {
+        command.envs(c.env());
+    }
+    command
         .args(args)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
@@ -306,6 +335,9 @@ pub async fn run(
         }
     }
     tracing::info!(scenario = %scenario.name, seed, vehicles = demand.len(), "run starting");
+    if matches!(opts.security, Security::Secured { .. }) && !opts.connect.is_empty() {
+        return Err("--connect: a run on external routers cannot be secured by the launcher (their dictionary and access list are not its own); add --insecure".into());
+    }
     let policy_tag = match opts.policy {
         Policy::LeastAction => String::new(),
         Policy::Fcfs => "-fcfs".into(),
@@ -313,9 +345,12 @@ pub async fn run(
     let run_dir = opts.out.clone().unwrap_or_else(|| {
         PathBuf::from("runs").join(format!("{}-{seed}{policy_tag}", scenario.name))
     });
-    if run_dir.join("agents").exists() {
-        std::fs::remove_dir_all(run_dir.join("agents"))
-            .map_err(|e| format!("cannot clear {}: {e}", run_dir.display()))?;
+    // an earlier run's agents' logs and credentials are not this run's
+    for old in ["agents", "bus"] {
+        if run_dir.join(old).exists() {
+            std::fs::remove_dir_all(run_dir.join(old))
+                .map_err(|e| format!("cannot clear {}: {e}", run_dir.display()))?;
+        }
     }
     std::fs::create_dir_all(run_dir.join("logs"))
         .map_err(|e| format!("cannot create {}: {e}", run_dir.display()))?;
@@ -337,6 +372,10 @@ pub async fn run(
         mode: opts.mode,
         prefix: prefix.clone(),
         version: env!("CARGO_PKG_VERSION").to_owned(),
+        bus: match opts.security {
+            Security::Secured { .. } => BusSecurity::Secured,
+            Security::Insecure => BusSecurity::Insecure,
+        },
     };
     let drivers_path = run_dir.join("drivers.json");
     std::fs::write(
@@ -374,8 +413,38 @@ pub async fn run(
     } else {
         BusMode::Client(endpoints.clone())
     };
-    let session = bus::open(&mode).await?;
     let keys = Keys::new(&prefix);
+    let secrets = match &opts.security {
+        Security::Secured { observer } => {
+            let ids: Vec<_> = demand.iter().map(|a| a.id.clone()).collect();
+            Some(RunSecurity::create(
+                &run_dir,
+                &keys,
+                &ids,
+                observer.clone(),
+            )?)
+        }
+        Security::Insecure => None,
+    };
+    let mut config = bus::config(&mode)?;
+    if let Some(s) = &secrets {
+        bus::guard(&mut config, &s.dictionary, &s.acl)?;
+    }
+    let session = bus::open_config(config).await?;
+    if let (Some(s), true) = (&secrets, opts.progress) {
+        // the one place a generated password is shown
+        let password = if s.observer_generated {
+            format!(" password {}", s.observer.password())
+        } else {
+            String::new()
+        };
+        eprintln!(
+            "bus secured: attach an outside tool to {} as user {}{password} (also in {}, 0600)",
+            endpoints.join(" "),
+            s.observer.user,
+            s.observer_file.display()
+        );
+    }
     let (ttx, mut trx) = mpsc::unbounded_channel::<f64>();
     let _clock = session
         .declare_subscriber(keys.clock())
@@ -405,7 +474,12 @@ pub async fn run(
     let mut world_args = common_args("world");
     world_args.push("--agent-timeout-s".into());
     world_args.push(opts.agent_timeout.as_secs_f64().to_string());
-    let mut world = spawn_child(&exe, &world_args, &run_dir.join("logs").join("world.log"))?;
+    let mut world = spawn_child(
+        &exe,
+        &world_args,
+        &run_dir.join("logs").join("world.log"),
+        secrets.as_ref().map(|s| &s.world),
+    )?;
     let mut agents: Vec<(String, Child)> = Vec::new();
     // Each entry lane's queue outside the network, as indices into the
     // demand in arrival order, as the world queues them; a vehicle leaves
@@ -506,8 +580,12 @@ pub async fn run(
                 args.push(id.clone());
                 args.push("--xi".into());
                 args.push(drivers[i].xi.to_string());
-                let child =
-                    spawn_child(&exe, &args, &run_dir.join("logs").join(format!("{id}.log")))?;
+                let credential = match &secrets {
+                    Some(s) => Some(s.vehicle(&demand[i].id)?),
+                    None => None,
+                };
+                let log = run_dir.join("logs").join(format!("{id}.log"));
+                let child = spawn_child(&exe, &args, &log, credential)?;
                 agents.push((id, child));
                 spawned[i] = true;
                 *spawned_count += 1;
@@ -683,6 +761,7 @@ pub async fn run(
     let wall_s = started.elapsed().as_secs_f64();
     let mut extra = BTreeMap::new();
     extra.insert("peak_processes".to_owned(), serde_json::json!(peak + 1));
+    extra.insert("bus".to_owned(), serde_json::json!(manifest.bus.as_str()));
     if let Some(cpu) = own_cpu_s() {
         // the launcher's own process: its embedded router, mostly
         extra.insert("launcher_cpu_s".to_owned(), serde_json::json!(cpu));

@@ -25,7 +25,7 @@ use tokio::sync::watch;
 use etiquette_common::scenario::Scenario;
 
 use crate::outcome::Outcome;
-use crate::run::{run, DriverOverrides, FaultOverrides, RunOptions};
+use crate::run::{run, DriverOverrides, FaultOverrides, RunOptions, Security};
 use crate::summary::Summary;
 
 /// What to sweep.
@@ -51,6 +51,8 @@ pub struct SweepOptions {
     pub agent_timeout: std::time::Duration,
     /// Drivers, in every cell.
     pub drivers: DriverOverrides,
+    /// Every run on an open bus (`--insecure`) instead of a secured one.
+    pub insecure: bool,
 }
 
 /// One finished cell.
@@ -229,6 +231,11 @@ pub async fn sweep(
                     agent_timeout: opts.agent_timeout,
                     progress: false,
                     drivers: opts.drivers,
+                    security: if opts.insecure {
+                        Security::Insecure
+                    } else {
+                        Security::Secured { observer: None }
+                    },
                 };
                 let mut rx = stop_rx.clone();
                 let stopped = async move {
@@ -543,6 +550,7 @@ mod tests {
             },
             agent_timeout: std::time::Duration::from_secs(10),
             drivers: DriverOverrides::default(),
+            insecure: false,
         }
     }
 

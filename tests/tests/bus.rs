@@ -71,6 +71,7 @@ async fn only_state_travels_on_the_bus() {
             scenario.to_str().unwrap(),
             "--connect",
             &endpoint,
+            "--insecure",
             "--out",
             dir.to_str().unwrap(),
         ])

@@ -123,6 +123,7 @@ async fn run_once(dir: &std::path::Path, hostile: bool) -> std::process::Output 
             "11",
             "--connect",
             &endpoint,
+            "--insecure",
             "--out",
             dir.to_str().unwrap(),
         ])

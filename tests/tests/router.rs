@@ -55,7 +55,8 @@ fn a_run_through_an_etiquette_router_is_the_run_on_the_embedded_one() {
         args.extend_from_slice(connect);
         etiquette(&args, RUN_DEADLINE)
     };
-    let out = run(&ext, &["--connect", &endpoint]);
+    // external routers are open (the launcher secures only its own)
+    let out = run(&ext, &["--connect", &endpoint, "--insecure"]);
     // the router outlives the run; it is stopped as a service is
     let _ = Command::new("kill")
         .args(["-TERM", &pid.to_string()])

@@ -1,0 +1,393 @@
+//! A run's bus security: a credential per process and an access-control
+//! list generated from the manifest, default deny (DESIGN.md,
+//! "Authentication and access control"; ARCHITECTURE.md, "Who may speak").
+//!
+//! The launcher draws a user and a password for the world, for each vehicle
+//! and for an observer, writes them as zenoh's `user:password` dictionary
+//! (`bus/dictionary`, mode 0600) and opens its router with that dictionary
+//! and [`acl`]. Each child gets its own credential in its environment
+//! ([`USER_ENV`], [`PASSWORD_ENV`]: `/proc/<pid>/environ` is readable by its
+//! owner alone), never on its command line. No credential is written to a
+//! log, the manifest, the summary or the report: only the dictionary and
+//! the observer's own file (`bus/observer`, 0600) hold them.
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::io::Write as _;
+use std::os::unix::fs::{OpenOptionsExt as _, PermissionsExt as _};
+use std::path::{Path, PathBuf};
+
+use etiquette_common::keys::Keys;
+use etiquette_common::VehicleId;
+use serde_json::{json, Value};
+
+/// The environment variable that carries a child's user name.
+pub const USER_ENV: &str = "ETIQUETTE_BUS_USER";
+/// The environment variable that carries a child's password.
+pub const PASSWORD_ENV: &str = "ETIQUETTE_BUS_PASSWORD";
+/// The world's user name.
+pub const WORLD_USER: &str = "world";
+/// The generated observer's user name.
+pub const OBSERVER_USER: &str = "observer";
+
+/// A user name and its password. `Debug` shows the user only.
+#[derive(Clone, PartialEq, Eq)]
+pub struct Credential {
+    /// The user name (a vehicle's id, `world`, or the observer's).
+    pub user: String,
+    password: String,
+}
+
+impl fmt::Debug for Credential {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Credential")
+            .field("user", &self.user)
+            .field("password", &"<hidden>")
+            .finish()
+    }
+}
+
+impl Credential {
+    /// A credential for `user` with 128 random bits as its password.
+    pub fn generate(user: &str) -> Result<Self, String> {
+        let mut bytes = [0u8; 16];
+        getrandom::fill(&mut bytes)
+            .map_err(|e| format!("cannot draw a password from the system: {e}"))?;
+        let password = bytes.iter().map(|b| format!("{b:02x}")).collect();
+        Self::new(user, password)
+    }
+
+    /// A credential, checked as zenoh's dictionary reads one: a non-empty
+    /// user without `:` and a non-empty password, neither with surrounding
+    /// white space nor a line break.
+    pub fn new(user: &str, password: String) -> Result<Self, String> {
+        let clean = |s: &str| !s.is_empty() && s.trim() == s && !s.contains(['\n', '\r']);
+        if !clean(user) || user.contains(':') {
+            return Err(format!(
+                "user {user:?}: must be non-empty, without ':', line breaks or surrounding spaces"
+            ));
+        }
+        if !clean(&password) {
+            return Err(format!(
+                "the password of {user}: must be non-empty, without line breaks or surrounding spaces"
+            ));
+        }
+        Ok(Self {
+            user: user.to_owned(),
+            password,
+        })
+    }
+
+    /// `USER:PASSWORD` (the password may contain `:`).
+    pub fn parse(s: &str) -> Result<Self, String> {
+        let (user, password) = s
+            .split_once(':')
+            .ok_or_else(|| "expected USER:PASSWORD".to_owned())?;
+        Self::new(user, password.to_owned())
+    }
+
+    /// The password.
+    pub fn password(&self) -> &str {
+        &self.password
+    }
+
+    /// A child's credential from its environment: `None` when neither
+    /// variable is set (an open run), an error naming the missing one when
+    /// only one is.
+    pub fn from_env() -> Result<Option<Self>, String> {
+        match (std::env::var(USER_ENV), std::env::var(PASSWORD_ENV)) {
+            (Ok(user), Ok(password)) => Self::new(&user, password)
+                .map(Some)
+                .map_err(|e| format!("{USER_ENV}/{PASSWORD_ENV}: {e}")),
+            (Err(_), Err(_)) => Ok(None),
+            (Ok(_), Err(_)) => Err(format!("{USER_ENV} is set but {PASSWORD_ENV} is not")),
+            (Err(_), Ok(_)) => Err(format!("{PASSWORD_ENV} is set but {USER_ENV} is not")),
+        }
+    }
+
+    /// The two environment variables that hand this credential to a child.
+    pub fn env(&self) -> [(&'static str, &str); 2] {
+        [(USER_ENV, &self.user), (PASSWORD_ENV, &self.password)]
+    }
+}
+
+/// The credentials of one secured run, and where they are written.
+#[derive(Debug)]
+pub struct RunSecurity {
+    /// The world's.
+    pub world: Credential,
+    /// Each vehicle's, by id.
+    pub vehicles: BTreeMap<VehicleId, Credential>,
+    /// The observer's (given with `--observer`, or generated).
+    pub observer: Credential,
+    /// Whether the observer's credential was generated (then it is printed
+    /// once) or given.
+    pub observer_generated: bool,
+    /// The router's dictionary, `bus/dictionary` (0600).
+    pub dictionary: PathBuf,
+    /// The observer's credential alone, `bus/observer` (0600).
+    pub observer_file: PathBuf,
+    /// The access-control list as the router got it, `bus/acl.json` (no
+    /// secrets in it).
+    pub acl: Value,
+}
+
+impl RunSecurity {
+    /// Draws a credential per process of the run (the world, each vehicle
+    /// of `ids`, the observer unless given) and writes them into
+    /// `run_dir/bus/`.
+    pub fn create(
+        run_dir: &Path,
+        keys: &Keys,
+        ids: &[VehicleId],
+        observer: Option<Credential>,
+    ) -> Result<Self, String> {
+        let taken = |u: &str| u == WORLD_USER || ids.iter().any(|id| id.as_str() == u);
+        let (observer, observer_generated) = match observer {
+            Some(o) if taken(&o.user) => {
+                return Err(format!(
+                    "--observer: user {} is one of the run's own (the world's or a vehicle's); choose another name",
+                    o.user
+                ))
+            }
+            Some(o) => (o, false),
+            None => (Credential::generate(OBSERVER_USER)?, true),
+        };
+        let world = Credential::generate(WORLD_USER)?;
+        let vehicles = ids
+            .iter()
+            .map(|id| Ok((id.clone(), Credential::generate(id.as_str())?)))
+            .collect::<Result<BTreeMap<_, _>, String>>()?;
+        let dir = run_dir.join("bus");
+        std::fs::create_dir_all(&dir)
+            .and_then(|()| std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700)))
+            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        let line = |c: &Credential| format!("{}:{}\n", c.user, c.password);
+        let mut dictionary = line(&world) + &line(&observer);
+        for c in vehicles.values() {
+            dictionary += &line(c);
+        }
+        let dictionary_path = dir.join("dictionary");
+        write_private(&dictionary_path, dictionary.as_bytes())?;
+        let observer_file = dir.join("observer");
+        write_private(&observer_file, line(&observer).as_bytes())?;
+        let acl = acl(keys, ids, &observer.user);
+        let acl_path = dir.join("acl.json");
+        std::fs::write(
+            &acl_path,
+            serde_json::to_vec_pretty(&acl).map_err(|e| e.to_string())?,
+        )
+        .map_err(|e| format!("cannot write {}: {e}", acl_path.display()))?;
+        Ok(Self {
+            world,
+            vehicles,
+            observer,
+            observer_generated,
+            dictionary: dictionary_path,
+            observer_file,
+            acl,
+        })
+    }
+
+    /// A vehicle's credential.
+    pub fn vehicle(&self, id: &VehicleId) -> Result<&Credential, String> {
+        self.vehicles
+            .get(id)
+            .ok_or_else(|| format!("no credential for {id}: not a vehicle of this run"))
+    }
+}
+
+/// Writes a file only its owner can read, whether or not it existed.
+fn write_private(path: &Path, bytes: &[u8]) -> Result<(), String> {
+    let err = |e: std::io::Error| format!("cannot write {}: {e}", path.display());
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .mode(0o600)
+        .open(path)
+        .map_err(err)?;
+    // an existing file keeps its mode on open: narrow it before writing
+    f.set_permissions(std::fs::Permissions::from_mode(0o600))
+        .map_err(err)?;
+    f.write_all(bytes).map_err(err)
+}
+
+/// The router's access-control list for a run (zenoh's `access_control`),
+/// default deny. Flows are the router's: *ingress* is what it takes from a
+/// client, *egress* what it sends to one; receiving a key takes an ingress
+/// `declare_subscriber` and an egress `put`.
+///
+/// - vehicle `i`: ingress `put` on its beacons `cell/*/*/i` and `cmd/i`;
+///   ingress `liveliness_token` on `alive/i`; it hears every beacon, the
+///   clock and `odom/i`.
+/// - the world: ingress `put` on the clock, `odom/*` and `cell/**` (it
+///   beacons for lost vehicles); it hears `cmd/*` and the `alive/*` tokens.
+/// - the observer: hears everything of the run, data and tokens; puts
+///   nothing.
+///
+/// Nobody may put a `delete`, query or declare a queryable. The launcher's
+/// own session is the router's, no subject of the list.
+pub fn acl(keys: &Keys, ids: &[VehicleId], observer: &str) -> Value {
+    let k = |suffix: &str| format!("{}/{suffix}", keys.base());
+    let rule = |id: String, messages: &[&str], flow: &str, key_exprs: Vec<String>| {
+        json!({
+            "id": id,
+            "messages": messages,
+            "flows": [flow],
+            "permission": "allow",
+            "key_exprs": key_exprs,
+        })
+    };
+    let hears = vec![k("cell/**"), k("clock")];
+    let mut rules = vec![
+        rule(
+            "vehicles-subscribe".into(),
+            &["declare_subscriber"],
+            "ingress",
+            hears.clone(),
+        ),
+        rule("vehicles-receive".into(), &["put"], "egress", hears),
+        rule(
+            "world-put".into(),
+            &["put"],
+            "ingress",
+            vec![k("clock"), k("odom/*"), k("cell/**")],
+        ),
+        rule(
+            "world-subscribe".into(),
+            &["declare_subscriber"],
+            "ingress",
+            vec![k("cmd/*")],
+        ),
+        rule("world-receive".into(), &["put"], "egress", vec![k("cmd/*")]),
+        rule(
+            "world-watch".into(),
+            &["declare_liveliness_subscriber"],
+            "ingress",
+            vec![k("alive/*")],
+        ),
+        rule(
+            "world-see-tokens".into(),
+            &["liveliness_token"],
+            "egress",
+            vec![k("alive/*")],
+        ),
+        rule(
+            "observer-subscribe".into(),
+            &["declare_subscriber", "declare_liveliness_subscriber"],
+            "ingress",
+            vec![keys.all()],
+        ),
+        rule(
+            "observer-receive".into(),
+            &["put", "liveliness_token"],
+            "egress",
+            vec![keys.all()],
+        ),
+    ];
+    let mut subjects = vec![
+        json!({"id": "vehicles", "usernames": ids.iter().map(VehicleId::as_str).collect::<Vec<_>>()}),
+        json!({"id": "world", "usernames": [WORLD_USER]}),
+        json!({"id": "observer", "usernames": [observer]}),
+    ];
+    let mut policies = vec![
+        json!({"rules": ["vehicles-subscribe", "vehicles-receive"], "subjects": ["vehicles"]}),
+        json!({
+            "rules": ["world-put", "world-subscribe", "world-receive", "world-watch", "world-see-tokens"],
+            "subjects": ["world"],
+        }),
+        json!({"rules": ["observer-subscribe", "observer-receive"], "subjects": ["observer"]}),
+    ];
+    for id in ids {
+        let own = |what: &str| format!("{id}-{what}");
+        rules.push(rule(
+            own("put"),
+            &["put"],
+            "ingress",
+            vec![keys.beacon_any_cell(id), keys.cmd(id)],
+        ));
+        rules.push(rule(
+            own("token"),
+            &["liveliness_token"],
+            "ingress",
+            vec![keys.alive(id)],
+        ));
+        rules.push(rule(
+            own("odom-subscribe"),
+            &["declare_subscriber"],
+            "ingress",
+            vec![keys.odom(id)],
+        ));
+        rules.push(rule(
+            own("odom-receive"),
+            &["put"],
+            "egress",
+            vec![keys.odom(id)],
+        ));
+        let subject = format!("vehicle-{id}");
+        subjects.push(json!({"id": subject, "usernames": [id.as_str()]}));
+        policies.push(json!({
+            "rules": [own("put"), own("token"), own("odom-subscribe"), own("odom-receive")],
+            "subjects": [subject],
+        }));
+    }
+    json!({
+        "enabled": true,
+        "default_permission": "deny",
+        "rules": rules,
+        "subjects": subjects,
+        "policies": policies,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_credential_rejects_what_the_dictionary_cannot_hold() {
+        assert!(Credential::parse("watcher:s3cr:et").is_ok_and(|c| c.password() == "s3cr:et"));
+        for bad in [
+            "nopassword",
+            ":pw",
+            "user:",
+            "us:er",
+            " user:pw",
+            "user:pw ",
+            "user:p\nw",
+        ] {
+            assert!(Credential::parse(bad).is_err(), "{bad:?} was accepted");
+        }
+        let c = Credential::generate("v0001").unwrap();
+        assert_eq!(c.password().len(), 32);
+        assert_ne!(c, Credential::generate("v0001").unwrap());
+        assert!(!format!("{c:?}").contains(c.password()));
+    }
+
+    #[test]
+    fn the_acl_lets_each_vehicle_put_only_its_own_keys() {
+        let keys = Keys::new("r1");
+        let ids: Vec<VehicleId> = vec!["v0001".into(), "v0002".into()];
+        let acl = acl(&keys, &ids, "observer");
+        // zenoh reads it (unknown fields are rejected there)
+        let mut c = zenoh::Config::default();
+        c.insert_json5("access_control", &acl.to_string()).unwrap();
+        let rules = acl["rules"].as_array().unwrap();
+        let ingress_puts: Vec<&Value> = rules
+            .iter()
+            .filter(|r| r["flows"][0] == "ingress" && r["messages"][0] == "put")
+            .collect();
+        let rule = |id: &str| rules.iter().find(|r| r["id"] == id).unwrap();
+        assert_eq!(
+            rule("v0002-put")["key_exprs"],
+            json!([
+                "etiquette/v1/r1/cell/*/*/v0002",
+                "etiquette/v1/r1/cmd/v0002"
+            ])
+        );
+        // the world's and one per vehicle: nobody else puts
+        assert_eq!(ingress_puts.len(), 3);
+        assert_eq!(acl["default_permission"], "deny");
+    }
+}
