@@ -17,7 +17,7 @@ use std::io::Write as _;
 use std::os::unix::fs::{OpenOptionsExt as _, PermissionsExt as _};
 use std::path::{Path, PathBuf};
 
-use etiquette_common::keys::Keys;
+use etiquette_common::keys::{Keys, ROOT};
 use etiquette_common::VehicleId;
 use serde_json::{json, Value};
 
@@ -223,8 +223,8 @@ fn write_private(path: &Path, bytes: &[u8]) -> Result<(), String> {
 ///   clock and `odom/i`.
 /// - the world: ingress `put` on the clock, `odom/*` and `cell/**` (it
 ///   beacons for lost vehicles); it hears `cmd/*` and the `alive/*` tokens.
-/// - the observer: hears everything of the run, data and tokens; puts
-///   nothing.
+/// - the observer: hears everything under `etiquette/v1` (the router
+///   carries one run), data and tokens; puts nothing.
 ///
 /// Nobody may put a `delete`, query or declare a queryable. The launcher's
 /// own session is the router's, no subject of the list.
@@ -240,6 +240,11 @@ pub fn acl(keys: &Keys, ids: &[VehicleId], observer: &str) -> Value {
         })
     };
     let hears = vec![k("cell/**"), k("clock")];
+    // the observer's: the whole root, not only the run's prefix, so that a
+    // tool may subscribe to `etiquette/v1/**` (a subscription is judged by
+    // its own key expression, which a rule must include); the router
+    // carries this one run
+    let everything = format!("{ROOT}/**");
     let mut rules = vec![
         rule(
             "vehicles-subscribe".into(),
@@ -277,13 +282,13 @@ pub fn acl(keys: &Keys, ids: &[VehicleId], observer: &str) -> Value {
             "observer-subscribe".into(),
             &["declare_subscriber", "declare_liveliness_subscriber"],
             "ingress",
-            vec![keys.all()],
+            vec![everything.clone()],
         ),
         rule(
             "observer-receive".into(),
             &["put", "liveliness_token"],
             "egress",
-            vec![keys.all()],
+            vec![everything.clone()],
         ),
     ];
     let mut subjects = vec![

@@ -15,7 +15,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Duration;
 
-use etiquette_common::keys::{Family, Keys};
+use etiquette_common::keys::{Family, Keys, ROOT};
 use etiquette_common::run::Manifest;
 use etiquette_common::wire::{decode, encode, Command, Message, Odometry, Tick};
 use etiquette_common::VehicleId;
@@ -186,7 +186,8 @@ async fn only_the_runs_own_processes_attach_and_each_speaks_only_as_itself() {
     let observer = client(&endpoint, Some((watcher, watcher_pw)))
         .await
         .expect("the observer attaches");
-    let (_all, mut heard) = listen(&observer, keys.all()).await;
+    // as an outside tool would: the whole root, not knowing the prefix
+    let (_all, mut heard) = listen(&observer, format!("{ROOT}/**")).await;
     let before = until(&mut heard, "beacon heard by the observer", |k, _| {
         matches!(keys.family(k), Some(Family::Cell(..)))
     })
