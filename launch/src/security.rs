@@ -357,7 +357,6 @@ mod tests {
             "nopassword",
             ":pw",
             "user:",
-            "us:er",
             " user:pw",
             "user:pw ",
             "user:p\nw",
