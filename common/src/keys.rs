@@ -11,6 +11,9 @@
 //! | `<root>/<run>/cmd/<id>` | agent → world | [`crate::wire::Command`] |
 //! | `<root>/<run>/cell/<cx>/<cy>/<id>` | agent → agents watching the cell | [`crate::wire::Beacon`] |
 //! | liveliness `<root>/<run>/alive/<id>` | agent | up / gone |
+//! | `<root>/<run>/record/<shard>/<file>` | launcher of shard `shard` → shard 0's | one file of its agents' record, as written |
+//! | `<root>/<run>/part/<shard>` | launcher of shard `shard` → shard 0's | `{"files": n}`: its record is complete |
+//! | `<root>/<run>/over` | launcher of shard 0 → the other shards' | empty: the world has ended |
 
 use crate::VehicleId;
 
@@ -30,6 +33,12 @@ pub enum Family {
     Cell(i64, i64, String),
     /// `alive/<id>`
     Alive(String),
+    /// `record/<shard>/<file>`
+    Record(usize, String),
+    /// `part/<shard>`
+    Part(usize),
+    /// `over`
+    Over,
 }
 
 /// The keys of one run.
@@ -109,6 +118,32 @@ impl Keys {
         format!("{}/alive/*", self.base)
     }
 
+    /// One file of a shard's record (`--shard`): `file` is a file name of
+    /// its `agents/` directory, a valid key chunk.
+    pub fn record(&self, shard: usize, file: &str) -> String {
+        format!("{}/record/{shard}/{file}", self.base)
+    }
+
+    /// Every shard's record files.
+    pub fn record_all(&self) -> String {
+        format!("{}/record/*/*", self.base)
+    }
+
+    /// A shard's word that its record is complete.
+    pub fn part(&self, shard: usize) -> String {
+        format!("{}/part/{shard}", self.base)
+    }
+
+    /// Every shard's word.
+    pub fn part_all(&self) -> String {
+        format!("{}/part/*", self.base)
+    }
+
+    /// Shard 0's word that the world has ended.
+    pub fn over(&self) -> String {
+        format!("{}/over", self.base)
+    }
+
     /// Classifies a key of this run; `None` for anything outside the table.
     pub fn family(&self, key: &str) -> Option<Family> {
         let rest = key.strip_prefix(&self.base)?.strip_prefix('/')?;
@@ -116,9 +151,14 @@ impl Keys {
         let id_ok = |s: &str| !s.is_empty();
         match parts.as_slice() {
             ["clock"] => Some(Family::Clock),
+            ["over"] => Some(Family::Over),
             ["odom", id] if id_ok(id) => Some(Family::Odometry((*id).to_owned())),
             ["cmd", id] if id_ok(id) => Some(Family::Command((*id).to_owned())),
             ["alive", id] if id_ok(id) => Some(Family::Alive((*id).to_owned())),
+            ["record", shard, file] if id_ok(file) => {
+                Some(Family::Record(shard.parse().ok()?, (*file).to_owned()))
+            }
+            ["part", shard] => Some(Family::Part(shard.parse().ok()?)),
             ["cell", cx, cy, id] if id_ok(id) => Some(Family::Cell(
                 cx.parse().ok()?,
                 cy.parse().ok()?,
@@ -187,6 +227,12 @@ mod tests {
             Some(Family::Cell(-1, 2, "v0001".into()))
         );
         assert_eq!(k.family(&k.alive(&id)), Some(Family::Alive("v0001".into())));
+        assert_eq!(
+            k.family(&k.record(2, "v0001.jsonl")),
+            Some(Family::Record(2, "v0001.jsonl".into()))
+        );
+        assert_eq!(k.family(&k.part(1)), Some(Family::Part(1)));
+        assert_eq!(k.family(&k.over()), Some(Family::Over));
         assert_eq!(k.family("etiquette/v1/t1/order/v0001"), None);
         assert_eq!(k.family("etiquette/v1/t2/clock"), None);
         assert!(

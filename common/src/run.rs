@@ -265,6 +265,40 @@ impl RunRoad {
         self.layout.lane_of(route).unwrap_or(route)
     }
 
+    /// Which of `count` shards (`--shard I/N`) runs the vehicles of each
+    /// route, by index: the network's entry lanes, sorted by where they
+    /// begin (west to east, then south to north), cut into `count`
+    /// contiguous blocks of nearly equal size, so that lanes entering near
+    /// each other share a host. Every process computes it alike from the
+    /// scenario. An error when there are fewer entry lanes than shards.
+    pub fn shards_of_routes(&self, count: usize) -> Result<Vec<usize>, String> {
+        let mut lanes: Vec<(usize, Point)> = Vec::new();
+        for (r, route) in self.routes.iter().enumerate() {
+            let lane = self.entry_lane(r);
+            if !lanes.iter().any(|(l, _)| *l == lane) {
+                lanes.push((lane, route.path.pose_at(0.0).position));
+            }
+        }
+        if count == 0 || count > lanes.len() {
+            return Err(format!(
+                "{count} shards for {} entry lanes: each shard needs a lane of its own",
+                lanes.len()
+            ));
+        }
+        lanes.sort_by(|(la, a), (lb, b)| {
+            a.x.total_cmp(&b.x)
+                .then(a.y.total_cmp(&b.y))
+                .then(la.cmp(lb))
+        });
+        let shard_of_lane = |lane: usize| {
+            let rank = lanes.iter().position(|(l, _)| *l == lane).unwrap_or(0);
+            rank * count / lanes.len()
+        };
+        Ok((0..self.routes.len())
+            .map(|r| shard_of_lane(self.entry_lane(r)))
+            .collect())
+    }
+
     /// Builds the network, finds its conflicts and sizes the zones; errors
     /// when the network cannot be built, a route passes one point twice, or
     /// a flow's vehicles would enter too close to their first zone to stop.
@@ -765,6 +799,43 @@ fn contacts(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn shards_take_contiguous_blocks_of_entry_lanes_and_share_none() {
+        let text = include_str!("../../scenarios/grid-small.toml");
+        let scenario = Scenario::parse_toml(text, "grid-small").expect("scenario");
+        let road = RunRoad::new(&scenario).expect("road");
+        let lanes: std::collections::BTreeSet<usize> =
+            (0..road.routes.len()).map(|r| road.entry_lane(r)).collect();
+        for count in 1..=lanes.len().min(5) {
+            let of = road.shards_of_routes(count).expect("shards");
+            assert_eq!(of.len(), road.routes.len());
+            // the routes of one entry lane are on one shard, every shard has
+            // a lane, and the blocks differ in size by one at most
+            let mut per_shard = vec![std::collections::BTreeSet::new(); count];
+            for (r, &sh) in of.iter().enumerate() {
+                assert!(sh < count);
+                per_shard[sh].insert(road.entry_lane(r));
+            }
+            for (r, &sh) in of.iter().enumerate() {
+                for (q, &sq) in of.iter().enumerate() {
+                    if road.entry_lane(r) == road.entry_lane(q) {
+                        assert_eq!(sh, sq, "routes {r} and {q} share a lane");
+                    }
+                }
+            }
+            let sizes: Vec<usize> = per_shard.iter().map(|s| s.len()).collect();
+            let (lo, hi) = (sizes.iter().min(), sizes.iter().max());
+            assert!(
+                lo >= Some(&1) && hi.zip(lo).is_some_and(|(h, l)| h - l <= 1),
+                "{sizes:?}"
+            );
+            // and it is a function of the scenario alone
+            assert_eq!(road.shards_of_routes(count).expect("again"), of);
+        }
+        assert!(road.shards_of_routes(lanes.len() + 1).is_err());
+        assert!(road.shards_of_routes(0).is_err());
+    }
 
     #[test]
     fn the_routes_of_one_entry_lane_keep_one_file_past_their_lines() {

@@ -13,7 +13,7 @@ use etiquette_common::solver::Method;
 use etiquette_common::VehicleId;
 
 use crate::bus::{self, BusMode};
-use crate::run::{run, DriverOverrides, FaultOverrides, RunOptions, Security};
+use crate::run::{run, DriverOverrides, FaultOverrides, Finished, RunOptions, Security, Shard};
 use crate::security::Credential;
 use crate::solve::{solve_file, SolveOptions};
 use crate::sweep::{parse_seeds, sweep, SweepOptions};
@@ -88,6 +88,15 @@ enum Command {
         /// Run directory (default: runs/<scenario>-<seed>).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// One part of a run over several hosts: shard I of N runs the
+        /// vehicles of its block of entry lanes, shard 0 also the world and
+        /// the verdict. Needs --run-id and --connect (this host's router,
+        /// linked to the other hosts' routers).
+        #[arg(long, value_name = "I/N", value_parser = parse_shard, requires = "run_id")]
+        shard: Option<Shard>,
+        /// The run's key prefix: the same on every shard of one run.
+        #[arg(long, value_name = "ID")]
+        run_id: Option<String>,
         #[command(flatten)]
         faults: Box<FaultArgs>,
         #[command(flatten)]
@@ -350,6 +359,10 @@ fn parse_timeout(s: &str) -> Result<f64, String> {
 /// at warn whatever `RUST_LOG` says, so that no log holds a credential.
 const NO_CONFIG_IN_LOGS: &str = "zenoh::api=warn";
 
+fn parse_shard(s: &str) -> Result<Shard, String> {
+    Shard::parse(s)
+}
+
 fn parse_credential(s: &str) -> Result<Credential, String> {
     Credential::parse(s)
 }
@@ -511,6 +524,8 @@ pub fn main_entry() -> ExitCode {
             insecure,
             observer,
             out,
+            shard,
+            run_id,
             faults,
             drivers,
             agent_timeout_s,
@@ -540,13 +555,30 @@ pub fn main_entry() -> ExitCode {
                 } else {
                     Security::Secured { observer }
                 },
+                shard,
+                run_id,
             };
             let rt = match runtime(2) {
                 Ok(rt) => rt,
                 Err(e) => return fail(e),
             };
             match rt.block_on(run(opts, interrupted())) {
-                Ok(out) => {
+                Ok(Finished::Part(p)) => {
+                    sayln!(
+                        "shard {}/{}: {} agents ran; {} record files sent to shard 0, which judges the run",
+                        p.shard.index,
+                        p.shard.count,
+                        p.agents,
+                        p.files
+                    );
+                    sayln!("run directory: {}", p.run_dir.display());
+                    if p.failures.is_empty() {
+                        ExitCode::SUCCESS
+                    } else {
+                        fail(format!("process failure: {}", p.failures.join("; ")))
+                    }
+                }
+                Ok(Finished::Run(out)) => {
                     sayln!("{}", crate::outcome::verdict(&out.summary));
                     sayln!("run directory: {}", out.run_dir.display());
                     // Like the report, the MCAP file is a view of the

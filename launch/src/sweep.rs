@@ -25,7 +25,7 @@ use tokio::sync::watch;
 use etiquette_common::scenario::Scenario;
 
 use crate::outcome::Outcome;
-use crate::run::{run, DriverOverrides, FaultOverrides, RunOptions, Security};
+use crate::run::{run, DriverOverrides, FaultOverrides, Finished, RunOptions, Security};
 use crate::summary::Summary;
 
 /// What to sweep.
@@ -236,12 +236,14 @@ pub async fn sweep(
                     } else {
                         Security::Secured { observer: None }
                     },
+                    shard: None,
+                    run_id: None,
                 };
                 let mut rx = stop_rx.clone();
                 let stopped = async move {
                     let _ = rx.wait_for(|s| *s).await;
                 };
-                let (result, process_failure) = match run(ropts, stopped).await {
+                let (result, process_failure) = match run(ropts, stopped).await.and_then(Finished::judged) {
                     Ok(o) => {
                         let failure = (!o.failures.is_empty())
                             .then(|| format!("process failure: {}", o.failures.join("; ")));

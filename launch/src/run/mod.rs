@@ -19,289 +19,48 @@
 
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::future::Future;
-use std::path::{Path, PathBuf};
-use std::process::Stdio;
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use etiquette_common::consensus::Policy;
-use etiquette_common::faults::{Burst, Crash, Faults, Partition};
 use etiquette_common::keys::{valid_run_prefix, Keys};
 use etiquette_common::run::{
     agent_ready_lead_s, agent_wanted, BusSecurity, ClockMode, Manifest, RunRoad,
     AGENTS_QUEUED_PER_LANE,
 };
-use etiquette_common::scenario::{Drivers, Scenario};
+use etiquette_common::scenario::Scenario;
 use etiquette_common::wire::{self, Message};
-use tokio::process::{Child, Command};
+use tokio::process::Child;
 use tokio::sync::mpsc;
 
 use crate::bus::{self, BusMode};
-use crate::outcome::{classify, Evidence, Outcome};
-use crate::security::{Credential, RunSecurity};
-use crate::summary::{summarize, Summary};
+use crate::outcome::{classify, Evidence};
+use crate::security::RunSecurity;
+use crate::summary::summarize;
+use progress::Progress;
+pub use shard::Shard;
+
+mod children;
+mod options;
+mod progress;
+mod shard;
+
+pub use children::CHILD_ZENOH_RUNTIME;
+use children::{died_event, kill_all, own_cpu_s, spawn_child, stop_world, wait_world};
+pub use options::{
+    DriverOverrides, FaultOverrides, Finished, PartOutcome, RunError, RunOptions, RunOutcome,
+    Security,
+};
 
 /// Simulated seconds by which an agent is started before the world needs
 /// it up (`agent_ready_lead_s` before its arrival).
 pub const SPAWN_MARGIN_S: f64 = 1.0;
 
-/// Options of `etiquette run`, validated.
-#[derive(Debug, Clone)]
-pub struct RunOptions {
-    /// The scenario file.
-    pub scenario: PathBuf,
-    /// Overrides the scenario's seed.
-    pub seed: Option<u64>,
-    /// Clock mode.
-    pub mode: ClockMode,
-    /// Ordering policy.
-    pub policy: Policy,
-    /// Router listen endpoint (default: a free loopback port).
-    pub listen: Option<String>,
-    /// External routers; no embedded router when given.
-    pub connect: Vec<String>,
-    /// Run directory (default `runs/<scenario>-<seed>[-fcfs]`).
-    pub out: Option<PathBuf>,
-    /// Faults that override or add to the scenario's `[faults]`.
-    pub faults: FaultOverrides,
-    /// Wall-clock timeout for an agent's command or start.
-    pub agent_timeout: Duration,
-    /// Show the run's progress on stderr (off inside a sweep).
-    pub progress: bool,
-    /// Drivers that override the scenario's `[drivers]`.
-    pub drivers: DriverOverrides,
-    /// Who may speak on the bus.
-    pub security: Security,
-}
-
-/// Who may speak on a run's bus (`--insecure`, `--observer`).
-#[derive(Debug, Clone)]
-pub enum Security {
-    /// Per-run credentials and an access-control list on the embedded
-    /// router (the default); an outside tool attaches as the observer,
-    /// given or generated.
-    Secured {
-        /// The observer's credential (`--observer USER:PASSWORD`).
-        observer: Option<Credential>,
-    },
-    /// Open, as with external routers.
-    Insecure,
-}
-
-/// `[drivers]` fields given on the command line: each one set replaces the
-/// scenario's value.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct DriverOverrides {
-    /// `drivers.xi_sd`.
-    pub xi_sd: Option<f64>,
-    /// `drivers.impatience_per_s`.
-    pub impatience_per_s: Option<f64>,
-}
-
-impl DriverOverrides {
-    /// The scenario's drivers with these overrides.
-    pub fn apply(&self, d: &Drivers) -> Drivers {
-        Drivers {
-            xi_sd: self.xi_sd.unwrap_or(d.xi_sd),
-            impatience_per_s: self.impatience_per_s.unwrap_or(d.impatience_per_s),
-            classes: d.classes.clone(),
-        }
-    }
-}
-
-/// Faults given on the command line: each one set replaces the scenario's
-/// value; partitions and crashes are added to the scenario's.
-#[derive(Debug, Clone, Default)]
-pub struct FaultOverrides {
-    /// `faults.drop`.
-    pub drop: Option<f64>,
-    /// `faults.delay`.
-    pub delay: Option<f64>,
-    /// `faults.jitter`.
-    pub jitter: Option<f64>,
-    /// `faults.duplicate`.
-    pub duplicate: Option<f64>,
-    /// `faults.reorder`.
-    pub reorder: Option<f64>,
-    /// `faults.burst`.
-    pub burst: Option<Burst>,
-    /// Added to `faults.partition`.
-    pub partition: Vec<Partition>,
-    /// Added to `faults.crash`.
-    pub crash: Vec<Crash>,
-}
-
-impl FaultOverrides {
-    /// The scenario's faults with these applied.
-    pub fn apply(&self, base: &Faults) -> Faults {
-        let mut f = base.clone();
-        f.drop = self.drop.unwrap_or(f.drop);
-        f.delay = self.delay.unwrap_or(f.delay);
-        f.jitter = self.jitter.unwrap_or(f.jitter);
-        f.duplicate = self.duplicate.unwrap_or(f.duplicate);
-        f.reorder = self.reorder.unwrap_or(f.reorder);
-        f.burst = self.burst.or(f.burst);
-        f.partition.extend(self.partition.iter().cloned());
-        f.crash.extend(self.crash.iter().cloned());
-        f
-    }
-}
-
-/// The progress of a run on stderr: rewritten in place on a terminal, a
-/// plain line every few seconds otherwise.
-struct Progress {
-    end_s: f64,
-    vehicles: usize,
-    on: bool,
-    tty: bool,
-    last: Option<Instant>,
-    violations: usize,
-    events_read: u64,
-}
-
-impl Progress {
-    fn new(end_s: f64, vehicles: usize, on: bool) -> Self {
-        use std::io::IsTerminal;
-        Self {
-            end_s,
-            vehicles,
-            on,
-            tty: std::io::stderr().is_terminal(),
-            last: None,
-            violations: 0,
-            events_read: 0,
-        }
-    }
-
-    /// At simulated time `t`, with `active` agents running and `done`
-    /// reaped; violations are counted from the world's events as they
-    /// appear.
-    fn update(&mut self, t: f64, active: usize, done: usize, run_dir: &Path) {
-        if !self.on {
-            return;
-        }
-        let every = if self.tty { 0.25 } else { 5.0 };
-        if self.last.is_some_and(|l| l.elapsed().as_secs_f64() < every) {
-            return;
-        }
-        self.last = Some(Instant::now());
-        self.count_violations(&run_dir.join("events.jsonl"));
-        let line = format!(
-            "sim {t:6.1} / {:.0} s  vehicles: {active} active, {done} done of {}  violations: {}",
-            self.end_s, self.vehicles, self.violations
-        );
-        if self.tty {
-            let width = 40usize;
-            let filled = ((t / self.end_s).clamp(0.0, 1.0) * width as f64) as usize;
-            eprint!(
-                "\r\x1b[2K[{}{}] {line}",
-                "#".repeat(filled),
-                " ".repeat(width - filled)
-            );
-        } else {
-            eprintln!("{line}");
-        }
-    }
-
-    fn count_violations(&mut self, events: &Path) {
-        use std::io::{Read, Seek, SeekFrom};
-        let Ok(mut f) = std::fs::File::open(events) else {
-            return;
-        };
-        if f.seek(SeekFrom::Start(self.events_read)).is_err() {
-            return;
-        }
-        let mut text = String::new();
-        if f.read_to_string(&mut text).is_err() {
-            return;
-        }
-        // only whole lines; a partial last line is read again next time
-        let whole = text.rfind('\n').map_or(0, |i| i + 1);
-        self.violations += text[..whole].matches("\"event\":\"violation\"").count();
-        self.events_read += whole as u64;
-    }
-
-    fn finish(&self) {
-        if self.tty && self.last.is_some() {
-            eprintln!();
-        }
-    }
-}
-
-/// How a run ended.
-#[derive(Debug)]
-pub struct RunOutcome {
-    /// The merged summary; its `outcome` is the verdict.
-    pub summary: Summary,
-    /// Where the record is.
-    pub run_dir: PathBuf,
-    /// Process failures that did not stop the record (an agent that died
-    /// on its own, one that did not exit when released): the run's record
-    /// and verdict stand, and the command exits 2 after printing them.
-    pub failures: Vec<String>,
-}
-
-impl RunOutcome {
-    /// The outcome.
-    pub fn outcome(&self) -> Outcome {
-        self.summary.outcome
-    }
-}
-
-/// A failure: bad input or a process failure (exit 2).
-pub type RunError = String;
-
-/// The zenoh runtime of every child: one app worker, every other zenoh
-/// pool handed over to it — 2 threads of zenoh's per client instead of 6
-/// (DESIGN.md, "Zenoh across hosts and at scale"). A `ZENOH_RUNTIME` in the
-/// launcher's environment is passed on unchanged instead.
-pub const CHILD_ZENOH_RUNTIME: &str =
-    "(app: (worker_threads: 1), rx: (handover: app), tx: (handover: app), acc: (handover: app), net: (handover: app))";
-
-fn zenoh_runtime() -> String {
-    std::env::var("ZENOH_RUNTIME").unwrap_or_else(|_| CHILD_ZENOH_RUNTIME.to_owned())
-}
-
-/// Starts a child with its credential, if any, in its environment: never
-/// on its command line, which other users can read.
-fn spawn_child(
-    exe: &Path,
-    args: &[String],
-    log: &Path,
-    credential: Option<&Credential>,
-) -> Result<Child, RunError> {
-    let log_file =
-        std::fs::File::create(log).map_err(|e| format!("cannot create {}: {e}", log.display()))?;
-    let mut command = Command::new(exe);
-    if let Some(c) = credential {
-        command.envs(c.env());
-    }
-    command
-        .args(args)
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::from(log_file))
-        .env("ZENOH_RUNTIME", zenoh_runtime())
-        .kill_on_drop(true)
-        .spawn()
-        .map_err(|e| format!("cannot start {}: {e}", exe.display()))
-}
-
-/// Kills and reaps every child still running.
-async fn kill_all(children: &mut Vec<(String, Child)>) {
-    for (_, c) in children.iter_mut() {
-        let _ = c.start_kill();
-    }
-    for (_, c) in children.iter_mut() {
-        let _ = c.wait().await;
-    }
-    children.clear();
-}
-
 /// Runs a scenario as processes; see the module doc.
 pub async fn run(
     opts: RunOptions,
     shutdown: impl Future<Output = ()>,
-) -> Result<RunOutcome, RunError> {
+) -> Result<Finished, RunError> {
     let mut scenario = Scenario::load(&opts.scenario).map_err(|e| e.to_string())?;
     scenario.faults = opts.faults.apply(&scenario.faults);
     let origin = opts.scenario.display();
@@ -335,6 +94,14 @@ pub async fn run(
         }
     }
     tracing::info!(scenario = %scenario.name, seed, vehicles = demand.len(), "run starting");
+    if let Some(s) = opts.shard {
+        if opts.run_id.is_none() || opts.connect.is_empty() {
+            return Err(format!(
+                "--shard {}/{}: needs --run-id (the same on every shard) and --connect (this host's router)",
+                s.index, s.count
+            ));
+        }
+    }
     if matches!(opts.security, Security::Secured { .. }) && !opts.connect.is_empty() {
         return Err("--connect: a run on external routers cannot be secured by the launcher (their dictionary and access list are not its own); add --insecure".into());
     }
@@ -357,7 +124,15 @@ pub async fn run(
     let nanos = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.subsec_nanos());
-    let prefix = format!("{}-{seed}-{}-{nanos}", scenario.name, std::process::id());
+    let prefix = match &opts.run_id {
+        Some(id) if valid_run_prefix(id) => id.clone(),
+        Some(id) => {
+            return Err(format!(
+                "--run-id {id:?}: not a key chunk (no '/', '*', '$', '#', '?', and not empty)"
+            ))
+        }
+        None => format!("{}-{seed}-{}-{nanos}", scenario.name, std::process::id()),
+    };
     if !valid_run_prefix(&prefix) {
         return Err(format!(
             "scenario name {:?} makes an invalid key prefix",
@@ -470,22 +245,56 @@ pub async fn run(
         }
         a
     };
+    let road = RunRoad::new(&scenario).map_err(|e| format!("road: {e}"))?;
+    // this launcher's vehicles: all of them, or its shard's
+    let mine: Vec<bool> = match opts.shard {
+        Some(sh) => {
+            let of_route = road
+                .shards_of_routes(sh.count)
+                .map_err(|e| format!("--shard {}/{}: {e}", sh.index, sh.count))?;
+            demand
+                .iter()
+                .map(|a| of_route[a.route_index] == sh.index)
+                .collect()
+        }
+        None => vec![true; demand.len()],
+    };
+    // shard 0 hears the others' records from the start
+    let mut collector = match opts.shard {
+        Some(sh) if sh.runs_the_world() && sh.count > 1 => {
+            Some(shard::Collector::new(&session, &keys, &run_dir).await?)
+        }
+        _ => None,
+    };
+    let (over_tx, mut over_rx) = mpsc::unbounded_channel::<()>();
+    let _over = session
+        .declare_subscriber(keys.over())
+        .callback(move |_| {
+            let _ = over_tx.send(());
+        })
+        .await
+        .map_err(|e| format!("zenoh: {e}"))?;
     let started = Instant::now();
-    let mut world_args = common_args("world");
-    world_args.push("--agent-timeout-s".into());
-    world_args.push(opts.agent_timeout.as_secs_f64().to_string());
-    let mut world = spawn_child(
-        &exe,
-        &world_args,
-        &run_dir.join("logs").join("world.log"),
-        secrets.as_ref().map(|s| &s.world),
-    )?;
+    let mut world = if opts.shard.is_none_or(|sh| sh.runs_the_world()) {
+        let mut world_args = common_args("world");
+        world_args.push("--agent-timeout-s".into());
+        world_args.push(opts.agent_timeout.as_secs_f64().to_string());
+        let w = spawn_child(
+            &exe,
+            &world_args,
+            &run_dir.join("logs").join("world.log"),
+            secrets.as_ref().map(|s| &s.world),
+        )?;
+        tracing::info!(pid = w.id(), "world started");
+        Some(w)
+    } else {
+        None
+    };
     let mut agents: Vec<(String, Child)> = Vec::new();
     // Each entry lane's queue outside the network, as indices into the
     // demand in arrival order, as the world queues them; a vehicle leaves
     // it at its first odometry (the world has inserted it). Only the first
     // `AGENTS_QUEUED_PER_LANE` of each hold a process.
-    let road = RunRoad::new(&scenario).map_err(|e| format!("road: {e}"))?;
     let mut queues: Vec<VecDeque<usize>> = Vec::new();
     let mut lane_of_arrival: Vec<usize> = Vec::with_capacity(demand.len());
     for (i, a) in demand.iter().enumerate() {
@@ -523,10 +332,17 @@ pub async fn run(
     // (vehicle, asked for at, due at): a crash asked for before its
     // vehicle arrives is due when it has (its token is then up, and the
     // world takes its vehicle over as lost)
+    // (a crash of another shard's vehicle is that shard's to inject)
     let mut crash: Vec<(String, f64, f64)> = scenario
         .faults
         .crash
         .iter()
+        .filter(|c| {
+            demand
+                .iter()
+                .zip(&mine)
+                .any(|(a, &m)| m && a.id == c.vehicle)
+        })
         .map(|c| {
             let arrival = demand
                 .iter()
@@ -571,7 +387,8 @@ pub async fn run(
      -> Result<(), RunError> {
         for q in queues {
             for (ahead, &i) in q.iter().enumerate().take(AGENTS_QUEUED_PER_LANE) {
-                if spawned[i] || !agent_wanted(demand[i].time_s, ahead, t, spawn_lead_s) {
+                if spawned[i] || !mine[i] || !agent_wanted(demand[i].time_s, ahead, t, spawn_lead_s)
+                {
                     continue;
                 }
                 let id = demand[i].id.to_string();
@@ -594,8 +411,7 @@ pub async fn run(
         Ok(())
     };
     if let Err(e) = spawn_due(0.0, &queues, &mut agents, &mut spawned, &mut spawned_count) {
-        let _ = world.start_kill();
-        let _ = world.wait().await;
+        stop_world(&mut world).await;
         kill_all(&mut agents).await;
         return Err(e);
     }
@@ -624,10 +440,11 @@ pub async fn run(
     let mut inserted_open = true;
     let mut reap_timer = tokio::time::interval(std::time::Duration::from_millis(250));
     reap_timer.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-    let mut progress = Progress::new(scenario.end_s(), demand.len(), opts.progress);
+    let own = mine.iter().filter(|&&m| m).count();
+    let mut progress = Progress::new(scenario.end_s(), own, opts.progress);
     let world_status = loop {
         tokio::select! {
-            status = world.wait() => break status.map_err(|e| e.to_string()),
+            status = wait_world(&mut world) => break status.map_err(|e| e.to_string()),
             t = trx.recv() => {
                 let Some(t) = t else { continue };
                 last_t = t;
@@ -690,9 +507,10 @@ pub async fn run(
             // also while the clock stands (the world waiting for an agent
             // that died before it came up): a death is seen when it happens
             _ = reap_timer.tick() => reap(last_t, &mut agents, &mut fault_events, &mut died),
+            // a shard without the world: shard 0 says when the world ended
+            _ = over_rx.recv(), if world.is_none() => break Ok(std::process::ExitStatus::default()),
             _ = &mut shutdown => {
-                let _ = world.start_kill();
-                let _ = world.wait().await;
+                stop_world(&mut world).await;
                 kill_all(&mut agents).await;
                 let _ = session.close().await;
                 return Err("interrupted".into());
@@ -700,6 +518,12 @@ pub async fn run(
         }
     };
     progress.finish();
+    if collector.is_some() {
+        // the other shards' agents may go: the world has ended
+        if let Err(e) = shard::say_over(&session, &keys).await {
+            failures.push(e);
+        }
+    }
     // crashes whose time (or vehicle) never came before the run ended
     for (id, at_s, _) in crash.drain(..) {
         tracing::warn!(id = %id, at_s, "crash fault: the run ended first");
@@ -711,8 +535,7 @@ pub async fn run(
     }
     if world_status.is_err() {
         // a spawn failed while the world ran: stop it before the agents
-        let _ = world.start_kill();
-        let _ = world.wait().await;
+        stop_world(&mut world).await;
     }
     // The world is done: every agent was released; reap them, killing any
     // that do not exit within the timeout.
@@ -731,7 +554,6 @@ pub async fn run(
         }
     }
     kill_all(&mut agents).await;
-    let _ = session.close().await;
     for (id, cause) in &died {
         failures.push(format!("agent {id} {cause}"));
     }
@@ -739,6 +561,7 @@ pub async fn run(
         Ok(status) => status,
         Err(e) => {
             failures.push(e);
+            let _ = session.close().await;
             return Err(format!("process failure: {}", failures.join("; ")));
         }
     };
@@ -751,13 +574,47 @@ pub async fn run(
             tail.into_iter().rev().collect::<Vec<_>>().join(" | ")
         ));
         // no world.json: nothing to merge
+        let _ = session.close().await;
         return Err(format!("process failure: {}", failures.join("; ")));
     }
+    // a shard's launcher events keep a name of their own in shard 0's record
+    let part = opts.shard.filter(|sh| !sh.runs_the_world());
     if !fault_events.is_empty() {
         let text: String = fault_events.iter().map(|e| format!("{e}\n")).collect();
-        let path = run_dir.join("agents").join("launcher.faults.jsonl");
-        std::fs::write(&path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        let name = match part {
+            Some(sh) => format!("launcher-shard{}.faults.jsonl", sh.index),
+            None => "launcher.faults.jsonl".into(),
+        };
+        let path = run_dir.join("agents").join(name);
+        std::fs::create_dir_all(run_dir.join("agents"))
+            .and_then(|()| std::fs::write(&path, text))
+            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     }
+    if let Some(sh) = part {
+        let sent = shard::send_record(&session, &keys, sh.index, &run_dir).await;
+        let _ = session.close().await;
+        let files = match sent {
+            Ok(n) => n,
+            Err(e) => {
+                failures.push(format!("the record did not reach shard 0: {e}"));
+                0
+            }
+        };
+        return Ok(Finished::Part(PartOutcome {
+            shard: sh,
+            run_dir,
+            agents: spawned_count,
+            files,
+            failures,
+        }));
+    }
+    if let (Some(c), Some(sh)) = (collector.as_mut(), opts.shard) {
+        // the other shards send theirs once their agents have exited: as
+        // long as an agent may take to, and then some
+        let wait = (opts.agent_timeout * 3).max(Duration::from_secs(30));
+        failures.extend(c.collect(sh.count, wait).await);
+    }
+    let _ = session.close().await;
     let wall_s = started.elapsed().as_secs_f64();
     let mut extra = BTreeMap::new();
     extra.insert("peak_processes".to_owned(), serde_json::json!(peak + 1));
@@ -801,27 +658,9 @@ pub async fn run(
     if let Err(e) = crate::report::write_report(&run_dir) {
         eprintln!("error: cannot write the report: {e}");
     }
-    Ok(RunOutcome {
+    Ok(Finished::Run(Box::new(RunOutcome {
         summary,
         run_dir,
         failures,
-    })
-}
-
-/// The `agent_died` event of an agent that ended on its own at simulated
-/// time `t` (the launcher's latest clock tick).
-fn died_event(t: f64, tick_s: f64, id: &str, cause: &str) -> serde_json::Value {
-    let k = (t / tick_s).round() as u64;
-    serde_json::json!({"k": k, "t": t, "event": "agent_died", "id": id, "cause": cause})
-}
-
-/// This process's CPU time so far (s, user and system), from
-/// `/proc/self/stat` (fields 14 and 15, in the kernel's fixed user-space
-/// tick of 1/100 s); `None` where that does not exist.
-fn own_cpu_s() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
-    // the command name, in parentheses, may hold spaces: count from after it
-    let fields: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
-    let ticks = |i: usize| fields.get(i)?.parse::<u64>().ok();
-    Some((ticks(11)? + ticks(12)?) as f64 / 100.0)
+    })))
 }
