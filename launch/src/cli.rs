@@ -14,7 +14,7 @@ use etiquette_common::VehicleId;
 
 use crate::bus::{self, BusMode};
 use crate::run::{run, DriverOverrides, FaultOverrides, Finished, RunOptions, Security, Shard};
-use crate::security::Credential;
+use crate::security::{Credential, RunSecurity};
 use crate::solve::{solve_file, SolveOptions};
 use crate::sweep::{parse_seeds, sweep, SweepOptions};
 
@@ -85,6 +85,11 @@ enum Command {
         /// one, printed once and written to <run dir>/bus/observer (0600).
         #[arg(long, value_name = "USER:PASSWORD", value_parser = parse_credential, conflicts_with = "insecure")]
         observer: Option<Credential>,
+        /// A secured run on external routers (--connect): the credentials
+        /// `etiquette credentials` drew for it, which its routers were
+        /// opened with (`etiquette router --credentials`).
+        #[arg(long, value_name = "DIR", conflicts_with_all = ["insecure", "observer"])]
+        credentials: Option<PathBuf>,
         /// Run directory (default: runs/<scenario>-<seed>).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -168,6 +173,40 @@ enum Command {
         /// Other routers to link to (listing a link on one side is enough).
         #[arg(long, value_name = "ENDPOINT")]
         connect: Vec<String>,
+        /// Secured for one run: admit only the users of DIR/dictionary,
+        /// judge every link by DIR/acl.json, and link to other routers as
+        /// the run's `router` user (`etiquette credentials` writes DIR).
+        #[arg(long, value_name = "DIR", requires = "host")]
+        credentials: Option<PathBuf>,
+        /// Which host's router this is (0, 1, …: its zenoh id is the
+        /// run's I-th router id, by which the routers it links to know it).
+        #[arg(long, value_name = "I")]
+        host: Option<usize>,
+    },
+    /// Draw the credentials of one secured run over several hosts: a user
+    /// and password per process (the world, each vehicle, each shard's
+    /// launcher, the routers, an observer) and the access list, into DIR
+    /// (the dictionary and the observer's file 0600). Give DIR to every
+    /// host's `etiquette router --credentials` and `etiquette run
+    /// --credentials` (copy it as a secret). Exit 0 written, 2 bad input.
+    Credentials {
+        /// The scenario (TOML).
+        scenario: PathBuf,
+        /// Seed for the demand (default: the scenario's).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// The run's key prefix, as every shard gets it.
+        #[arg(long, value_name = "ID")]
+        run_id: String,
+        /// Where to write them.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// The observer's credential (default: generated).
+        #[arg(long, value_name = "USER:PASSWORD", value_parser = parse_credential)]
+        observer: Option<Credential>,
+        /// How many hosts (routers) the run spans.
+        #[arg(long, value_name = "N", default_value_t = 3)]
+        hosts: usize,
     },
     /// Write report.html for a run directory (sweep.html for a sweep
     /// directory, one with sweep.csv). Exit 0 written, 2 bad input.
@@ -523,6 +562,7 @@ pub fn main_entry() -> ExitCode {
             connect,
             insecure,
             observer,
+            credentials,
             out,
             shard,
             run_id,
@@ -550,10 +590,10 @@ pub fn main_entry() -> ExitCode {
                 agent_timeout: Duration::from_secs_f64(agent_timeout_s),
                 progress: true,
                 drivers: drivers.overrides(),
-                security: if insecure {
-                    Security::Insecure
-                } else {
-                    Security::Secured { observer }
+                security: match (insecure, credentials) {
+                    (true, _) => Security::Insecure,
+                    (false, Some(dir)) => Security::Given(dir),
+                    (false, None) => Security::Secured { observer },
                 },
                 shard,
                 run_id,
@@ -601,7 +641,12 @@ pub fn main_entry() -> ExitCode {
                 Err(e) => fail(e),
             }
         }
-        Command::Router { listen, connect } => {
+        Command::Router {
+            listen,
+            connect,
+            credentials,
+            host,
+        } => {
             init_tracing();
             let rt = match runtime(2) {
                 Ok(rt) => rt,
@@ -612,8 +657,32 @@ pub fn main_entry() -> ExitCode {
                     listen: listen.clone(),
                     connect,
                 };
-                let session = bus::open(&mode).await?;
-                sayln!("router listening on {}", listen.join(" "));
+                let mut config = bus::config(&mode)?;
+                let secured = match &credentials {
+                    Some(dir) => {
+                        let s =
+                            RunSecurity::load(dir).map_err(|e| format!("--credentials: {e}"))?;
+                        // its own credential first: the dictionary goes
+                        // into the same object
+                        bus::authenticate(&mut config, &s.router)?;
+                        bus::guard(&mut config, &s.dictionary, &s.acl)?;
+                        let i = host.unwrap_or(0);
+                        let id = s.router_ids.get(i).ok_or_else(|| {
+                            format!(
+                                "--host {i}: the credentials in {} name {} routers",
+                                dir.display(),
+                                s.router_ids.len()
+                            )
+                        })?;
+                        config
+                            .insert_json5("id", &format!("\"{id}\""))
+                            .map_err(|e| format!("zenoh config id = {id}: {e}"))?;
+                        " (secured)"
+                    }
+                    None => "",
+                };
+                let session = bus::open_config(config).await?;
+                sayln!("router listening on {}{secured}", listen.join(" "));
                 interrupted().await;
                 session.close().await.map_err(|e| e.to_string())
             });
@@ -622,6 +691,24 @@ pub fn main_entry() -> ExitCode {
                 Err(e) => fail(e),
             }
         }
+        Command::Credentials {
+            scenario,
+            seed,
+            run_id,
+            out,
+            observer,
+            hosts,
+        } => match crate::security::draw_for_run(&scenario, seed, &run_id, &out, observer, hosts) {
+            Ok(users) => {
+                sayln!(
+                    "credentials for run {run_id}: {users} users in {} (0600); give {} to every host's `etiquette router --credentials` and `etiquette run --credentials`",
+                    out.join("dictionary").display(),
+                    out.display()
+                );
+                ExitCode::SUCCESS
+            }
+            Err(e) => fail(e),
+        },
         Command::Report { dir, mcap } => match crate::report::report_dir(&dir, mcap.as_deref()) {
             Ok(w) => {
                 sayln!("report: {}", w.page.display());

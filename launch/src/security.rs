@@ -10,6 +10,11 @@
 //! owner alone), never on its command line. No credential is written to a
 //! log, the manifest, the summary or the report: only the dictionary and
 //! the observer's own file (`bus/observer`, 0600) hold them.
+//!
+//! Over several hosts, `etiquette credentials` ([`draw_for_run`]) writes the
+//! same files for one run, also with a credential for the shards'
+//! launchers and one the routers link to each other with; every host's
+//! router and launcher reads them back ([`RunSecurity::load`]).
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -29,6 +34,12 @@ pub const PASSWORD_ENV: &str = "ETIQUETTE_BUS_PASSWORD";
 pub const WORLD_USER: &str = "world";
 /// The generated observer's user name.
 pub const OBSERVER_USER: &str = "observer";
+/// A shard's launcher's user name, on a run over several hosts (where the
+/// launcher is a client of its host's router).
+pub const LAUNCHER_USER: &str = "launcher";
+/// The user name every router of a run over several hosts links to the
+/// others with.
+pub const ROUTER_USER: &str = "router";
 
 /// A user name and its password. `Debug` shows the user only.
 #[derive(Clone, PartialEq, Eq)]
@@ -50,11 +61,7 @@ impl fmt::Debug for Credential {
 impl Credential {
     /// A credential for `user` with 128 random bits as its password.
     pub fn generate(user: &str) -> Result<Self, String> {
-        let mut bytes = [0u8; 16];
-        getrandom::fill(&mut bytes)
-            .map_err(|e| format!("cannot draw a password from the system: {e}"))?;
-        let password = bytes.iter().map(|b| format!("{b:02x}")).collect();
-        Self::new(user, password)
+        Self::new(user, random_hex()?)
     }
 
     /// A credential, checked as zenoh's dictionary reads one: a non-empty
@@ -120,6 +127,15 @@ pub struct RunSecurity {
     pub vehicles: BTreeMap<VehicleId, Credential>,
     /// The observer's (given with `--observer`, or generated).
     pub observer: Credential,
+    /// A shard's launcher's, on its host's router.
+    pub launcher: Credential,
+    /// The routers', on each other's links.
+    pub router: Credential,
+    /// The routers' zenoh ids, one per host (`etiquette router --host I`):
+    /// a router that links to another knows the link by that router's id
+    /// (zenoh's usrpwd authenticates only the side that opens a link).
+    /// Empty on one host.
+    pub router_ids: Vec<String>,
     /// Whether the observer's credential was generated (then it is printed
     /// once) or given.
     pub observer_generated: bool,
@@ -134,19 +150,24 @@ pub struct RunSecurity {
 
 impl RunSecurity {
     /// Draws a credential per process of the run (the world, each vehicle
-    /// of `ids`, the observer unless given) and writes them into
-    /// `run_dir/bus/`.
+    /// of `ids`, the observer unless given, a shard's launcher, the
+    /// routers) and writes them into `dir` (a run's `bus/`, or what
+    /// `etiquette credentials` writes for every host of a run).
     pub fn create(
-        run_dir: &Path,
+        dir: &Path,
         keys: &Keys,
         ids: &[VehicleId],
         observer: Option<Credential>,
+        hosts: usize,
     ) -> Result<Self, String> {
-        let taken = |u: &str| u == WORLD_USER || ids.iter().any(|id| id.as_str() == u);
+        let taken = |u: &str| {
+            [WORLD_USER, LAUNCHER_USER, ROUTER_USER].contains(&u)
+                || ids.iter().any(|id| id.as_str() == u)
+        };
         let (observer, observer_generated) = match observer {
             Some(o) if taken(&o.user) => {
                 return Err(format!(
-                    "--observer: user {} is one of the run's own (the world's or a vehicle's); choose another name",
+                    "--observer: user {} is one of the run's own (the world's, a vehicle's, the launcher's or the routers'); choose another name",
                     o.user
                 ))
             }
@@ -154,16 +175,20 @@ impl RunSecurity {
             None => (Credential::generate(OBSERVER_USER)?, true),
         };
         let world = Credential::generate(WORLD_USER)?;
+        let launcher = Credential::generate(LAUNCHER_USER)?;
+        let router = Credential::generate(ROUTER_USER)?;
+        let router_ids = (0..hosts)
+            .map(|_| random_hex())
+            .collect::<Result<Vec<_>, String>>()?;
         let vehicles = ids
             .iter()
             .map(|id| Ok((id.clone(), Credential::generate(id.as_str())?)))
             .collect::<Result<BTreeMap<_, _>, String>>()?;
-        let dir = run_dir.join("bus");
-        std::fs::create_dir_all(&dir)
-            .and_then(|()| std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700)))
+        std::fs::create_dir_all(dir)
+            .and_then(|()| std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700)))
             .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
         let line = |c: &Credential| format!("{}:{}\n", c.user, c.password);
-        let mut dictionary = line(&world) + &line(&observer);
+        let mut dictionary = line(&world) + &line(&observer) + &line(&launcher) + &line(&router);
         for c in vehicles.values() {
             dictionary += &line(c);
         }
@@ -171,7 +196,12 @@ impl RunSecurity {
         write_private(&dictionary_path, dictionary.as_bytes())?;
         let observer_file = dir.join("observer");
         write_private(&observer_file, line(&observer).as_bytes())?;
-        let acl = acl(keys, ids, &observer.user);
+        let acl = acl(keys, ids, &observer.user, &router_ids);
+        if !router_ids.is_empty() {
+            let path = dir.join("routers");
+            std::fs::write(&path, router_ids.join("\n") + "\n")
+                .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        }
         let acl_path = dir.join("acl.json");
         std::fs::write(
             &acl_path,
@@ -183,10 +213,94 @@ impl RunSecurity {
             vehicles,
             observer,
             observer_generated,
+            launcher,
+            router,
+            router_ids,
             dictionary: dictionary_path,
             observer_file,
             acl,
         })
+    }
+
+    /// The credentials `create` wrote into `dir`, read back (on another
+    /// host of the run, by its router or its launcher).
+    pub fn load(dir: &Path) -> Result<Self, String> {
+        let read = |name: &str| {
+            let path = dir.join(name);
+            std::fs::read_to_string(&path)
+                .map_err(|e| format!("cannot read {}: {e}", path.display()))
+        };
+        let mut users: BTreeMap<String, Credential> = BTreeMap::new();
+        for (n, line) in read("dictionary")?.lines().enumerate() {
+            let c = Credential::parse(line.trim())
+                .map_err(|e| format!("{}/dictionary line {}: {e}", dir.display(), n + 1))?;
+            users.insert(c.user.clone(), c);
+        }
+        let observer = Credential::parse(read("observer")?.trim())
+            .map_err(|e| format!("{}/observer: {e}", dir.display()))?;
+        let acl: Value = serde_json::from_str(&read("acl.json")?)
+            .map_err(|e| format!("{}/acl.json: {e}", dir.display()))?;
+        let router_ids = match read("routers") {
+            Ok(text) => text
+                .lines()
+                .map(|l| l.trim().to_owned())
+                .filter(|l| !l.is_empty())
+                .collect(),
+            Err(_) => Vec::new(),
+        };
+        let mut take = |user: &str| {
+            users
+                .remove(user)
+                .ok_or_else(|| format!("{}/dictionary: no credential for {user}", dir.display()))
+        };
+        let world = take(WORLD_USER)?;
+        let launcher = take(LAUNCHER_USER)?;
+        let router = take(ROUTER_USER)?;
+        users.remove(&observer.user);
+        let vehicles = users
+            .into_iter()
+            .map(|(user, c)| (VehicleId::new(user), c))
+            .collect();
+        Ok(Self {
+            world,
+            vehicles,
+            observer,
+            observer_generated: false,
+            launcher,
+            router,
+            router_ids,
+            dictionary: dir.join("dictionary"),
+            observer_file: dir.join("observer"),
+            acl,
+        })
+    }
+
+    /// Whether these credentials were drawn for this run: its key prefix
+    /// in the access list, a credential for each of its vehicles.
+    pub fn check(&self, keys: &Keys, ids: &[VehicleId]) -> Result<(), String> {
+        let prefix = format!("{}/", keys.base());
+        let for_run = self.acl["rules"].as_array().is_some_and(|rules| {
+            rules.iter().any(|r| {
+                r["key_exprs"].as_array().is_some_and(|ks| {
+                    ks.iter()
+                        .any(|k| k.as_str().is_some_and(|k| k.starts_with(&prefix)))
+                })
+            })
+        });
+        if !for_run {
+            return Err(format!(
+                "{}: drawn for another run (its access list is not for {})",
+                self.dictionary.display(),
+                keys.base()
+            ));
+        }
+        match ids.iter().find(|id| !self.vehicles.contains_key(*id)) {
+            Some(id) => Err(format!(
+                "{}: no credential for {id}: drawn for another scenario or seed",
+                self.dictionary.display()
+            )),
+            None => Ok(()),
+        }
     }
 
     /// A vehicle's credential.
@@ -195,6 +309,41 @@ impl RunSecurity {
             .get(id)
             .ok_or_else(|| format!("no credential for {id}: not a vehicle of this run"))
     }
+}
+
+/// `etiquette credentials`: draws the credentials of the run `run_id` of
+/// `scenario` (its demand, from the seed) into `out`; the number of users.
+pub fn draw_for_run(
+    scenario: &Path,
+    seed: Option<u64>,
+    run_id: &str,
+    out: &Path,
+    observer: Option<Credential>,
+    hosts: usize,
+) -> Result<usize, String> {
+    if hosts == 0 {
+        return Err("--hosts 0: a run spans at least one host".into());
+    }
+    if !etiquette_common::keys::valid_run_prefix(run_id) {
+        return Err(format!(
+            "--run-id {run_id:?}: not a key chunk (no '/', '*', '$', '#', '?', and not empty)"
+        ));
+    }
+    let s = etiquette_common::scenario::Scenario::load(scenario).map_err(|e| e.to_string())?;
+    let demand = s.draw_demand(seed.unwrap_or(s.seed));
+    let ids: Vec<VehicleId> = demand.iter().map(|a| a.id.clone()).collect();
+    let sec = RunSecurity::create(out, &Keys::new(run_id), &ids, observer, hosts)?;
+    Ok(sec.vehicles.len() + 5)
+}
+
+/// 128 random bits from the system, in hex (a password, a zenoh id).
+fn random_hex() -> Result<String, String> {
+    let mut bytes = [0u8; 16];
+    getrandom::fill(&mut bytes)
+        .map_err(|e| format!("cannot draw random bits from the system: {e}"))?;
+    // a zenoh id's first byte may not be 0 (it would read shorter)
+    bytes[0] |= 1;
+    Ok(bytes.iter().map(|b| format!("{b:02x}")).collect())
 }
 
 /// Writes a file only its owner can read, whether or not it existed.
@@ -228,7 +377,7 @@ fn write_private(path: &Path, bytes: &[u8]) -> Result<(), String> {
 ///
 /// Nobody may put a `delete`, query or declare a queryable. The launcher's
 /// own session is the router's, no subject of the list.
-pub fn acl(keys: &Keys, ids: &[VehicleId], observer: &str) -> Value {
+pub fn acl(keys: &Keys, ids: &[VehicleId], observer: &str, router_ids: &[String]) -> Value {
     let k = |suffix: &str| format!("{}/{suffix}", keys.base());
     let rule = |id: String, messages: &[&str], flow: &str, key_exprs: Vec<String>| {
         json!({
@@ -291,11 +440,62 @@ pub fn acl(keys: &Keys, ids: &[VehicleId], observer: &str) -> Value {
             vec![everything.clone()],
         ),
     ];
+    // a shard's launcher (a client of its host's router): the clock and
+    // the insertions it spawns by, and the shards' words and records
+    let shards = vec![k("over"), k("record/*/*"), k("part/*")];
+    let mut launcher_hears = vec![k("clock"), k("odom/*")];
+    launcher_hears.extend(shards.iter().cloned());
+    rules.push(rule(
+        "launcher-put".into(),
+        &["put"],
+        "ingress",
+        shards.clone(),
+    ));
+    rules.push(rule(
+        "launcher-subscribe".into(),
+        &["declare_subscriber"],
+        "ingress",
+        launcher_hears.clone(),
+    ));
+    rules.push(rule(
+        "launcher-receive".into(),
+        &["put"],
+        "egress",
+        launcher_hears,
+    ));
+    // the routers of the other hosts carry everything, both ways
+    let all_messages = [
+        "put",
+        "delete",
+        "declare_subscriber",
+        "query",
+        "declare_queryable",
+        "reply",
+        "liveliness_token",
+        "declare_liveliness_subscriber",
+        "liveliness_query",
+    ];
+    for flow in ["ingress", "egress"] {
+        rules.push(rule(
+            format!("routers-{flow}"),
+            &all_messages,
+            flow,
+            vec![everything.clone()],
+        ));
+    }
     let mut subjects = vec![
         json!({"id": "vehicles", "usernames": ids.iter().map(VehicleId::as_str).collect::<Vec<_>>()}),
         json!({"id": "world", "usernames": [WORLD_USER]}),
         json!({"id": "observer", "usernames": [observer]}),
+        json!({"id": "launcher", "usernames": [LAUNCHER_USER]}),
+        json!({"id": "routers", "usernames": [ROUTER_USER]}),
     ];
+    let mut router_subjects = vec!["routers"];
+    if !router_ids.is_empty() {
+        // the links a router opens to the others: known by their ids
+        subjects.push(json!({"id": "routers-by-id", "zids": router_ids}));
+        router_subjects.push("routers-by-id");
+    }
     let mut policies = vec![
         json!({"rules": ["vehicles-subscribe", "vehicles-receive"], "subjects": ["vehicles"]}),
         json!({
@@ -303,6 +503,11 @@ pub fn acl(keys: &Keys, ids: &[VehicleId], observer: &str) -> Value {
             "subjects": ["world"],
         }),
         json!({"rules": ["observer-subscribe", "observer-receive"], "subjects": ["observer"]}),
+        json!({
+            "rules": ["launcher-put", "launcher-subscribe", "launcher-receive"],
+            "subjects": ["launcher"],
+        }),
+        json!({"rules": ["routers-ingress", "routers-egress"], "subjects": router_subjects}),
     ];
     for id in ids {
         let own = |what: &str| format!("{id}-{what}");
@@ -373,7 +578,7 @@ mod tests {
     fn the_acl_lets_each_vehicle_put_only_its_own_keys() {
         let keys = Keys::new("r1");
         let ids: Vec<VehicleId> = vec!["v0001".into(), "v0002".into()];
-        let acl = acl(&keys, &ids, "observer");
+        let acl = acl(&keys, &ids, "observer", &["1a2b".to_owned()]);
         // zenoh reads it (unknown fields are rejected there)
         let mut c = zenoh::Config::default();
         c.insert_json5("access_control", &acl.to_string()).unwrap();
@@ -390,8 +595,9 @@ mod tests {
                 "etiquette/v1/r1/cmd/v0002"
             ])
         );
-        // the world's and one per vehicle: nobody else puts
-        assert_eq!(ingress_puts.len(), 3);
+        // the world's, the launcher's, the routers' and one per vehicle:
+        // nobody else puts
+        assert_eq!(ingress_puts.len(), 5);
         assert_eq!(acl["default_permission"], "deny");
     }
 }

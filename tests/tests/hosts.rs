@@ -81,6 +81,13 @@ impl Hosts {
                 ))
             }
         };
+        // one test at a time: `ip netns add` sets up /run/netns on first use,
+        // and two doing so at once can leave a namespace `ip netns exec`
+        // cannot enter
+        static SETUP: std::sync::Mutex<()> = std::sync::Mutex::new(());
+        let _one = SETUP
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
         let mut made = Vec::new();
         let result = (|| {
             for n in &names {
@@ -179,9 +186,10 @@ impl Drop for Reaped {
 }
 
 /// Starts host `h`'s router and waits for its line.
-fn router(hosts: &Hosts, h: usize) -> Reaped {
+fn router(hosts: &Hosts, h: usize, extra: &[&str]) -> Reaped {
     let (listen, connect) = &hosts.routers[h];
     let mut args = vec!["router".to_owned()];
+    args.extend(extra.iter().map(|s| s.to_string()));
     for l in listen {
         args.extend(["--listen".into(), l.clone()]);
     }
@@ -191,11 +199,19 @@ fn router(hosts: &Hosts, h: usize) -> Reaped {
     let mut child = hosts
         .command(h, &args)
         .stdout(Stdio::piped())
-        .stderr(Stdio::null())
+        .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     let stdout = child.stdout.take().unwrap();
+    let stderr = child.stderr.take().unwrap();
     let child = Reaped(child);
+    // what it says on stderr, for the failure message
+    let (etx, erx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            let _ = etx.send(line);
+        }
+    });
     let (tx, rx) = mpsc::channel();
     std::thread::spawn(move || {
         for line in BufReader::new(stdout).lines().map_while(Result::ok) {
@@ -206,7 +222,8 @@ fn router(hosts: &Hosts, h: usize) -> Reaped {
     assert!(
         line.as_ref()
             .is_ok_and(|l| l.starts_with("router listening on")),
-        "host {h}'s router: {line:?}"
+        "host {h}'s router: {line:?} {:?}",
+        erx.try_iter().collect::<Vec<_>>()
     );
     child
 }
@@ -223,7 +240,6 @@ fn shard(
     let mut args: Vec<String> = [
         "run",
         scenario.to_str().unwrap(),
-        "--insecure",
         "--shard",
         &format!("{h}/3"),
         "--run-id",
@@ -314,11 +330,12 @@ fn a_run_over_three_hosts_is_the_run_on_one() {
     );
 
     let hosts = Hosts::new();
-    let _routers: Vec<Reaped> = (0..3).map(|h| router(&hosts, h)).collect();
+    let _routers: Vec<Reaped> = (0..3).map(|h| router(&hosts, h, &[])).collect();
     let id = format!("hosts-{}", std::process::id());
     let parts: Vec<PathBuf> = (0..3).map(|h| dir.join(format!("shard{h}"))).collect();
-    let (s0, rx0) = shard(&hosts, 0, &scenario, &id, &parts[0], &[]);
-    let (s1, _rx1) = shard(&hosts, 1, &scenario, &id, &parts[1], &[]);
+    let open = ["--insecure"];
+    let (s0, rx0) = shard(&hosts, 0, &scenario, &id, &parts[0], &open);
+    let (s1, _rx1) = shard(&hosts, 1, &scenario, &id, &parts[1], &open);
     // shard 2 starts late: once shard 0 has started its world (which then
     // waits for shard 2's first vehicle, as for any agent)
     let world_up = (|| {
@@ -330,7 +347,7 @@ fn a_run_over_three_hosts_is_the_run_on_one() {
         false
     })();
     assert!(world_up, "shard 0 did not start its world");
-    let (s2, _rx2) = shard(&hosts, 2, &scenario, &id, &parts[2], &[]);
+    let (s2, _rx2) = shard(&hosts, 2, &scenario, &id, &parts[2], &open);
     let codes = [
         finish(s2, "shard 2"),
         finish(s1, "shard 1"),
@@ -372,10 +389,10 @@ fn a_shard_that_never_comes_is_reported() {
     let dir = scratch("hosts-missing");
     let scenario = short_jnc02(&dir);
     let hosts = Hosts::new();
-    let _routers: Vec<Reaped> = (0..3).map(|h| router(&hosts, h)).collect();
+    let _routers: Vec<Reaped> = (0..3).map(|h| router(&hosts, h, &[])).collect();
     let id = format!("hosts-missing-{}", std::process::id());
     let parts: Vec<PathBuf> = (0..3).map(|h| dir.join(format!("shard{h}"))).collect();
-    let quick = ["--agent-timeout-s", "1"];
+    let quick = ["--agent-timeout-s", "1", "--insecure"];
     let (s0, rx0) = shard(&hosts, 0, &scenario, &id, &parts[0], &quick);
     let (s1, _rx1) = shard(&hosts, 1, &scenario, &id, &parts[1], &quick);
     // shard 2 never starts
@@ -385,7 +402,7 @@ fn a_shard_that_never_comes_is_reported() {
         Some(2),
         "a missing shard is a process failure"
     );
-    let said: Vec<String> = rx0.try_iter().collect();
+    let said: Vec<String> = rx0.iter().collect();
     assert!(
         said.iter()
             .any(|l| l.contains("shard 2/3's record never arrived")),
@@ -399,4 +416,81 @@ fn a_shard_that_never_comes_is_reported() {
         assert!(cause.contains("never declared"), "{v}: {cause}");
     }
     assert!(parts[0].join("report.html").exists());
+}
+
+#[test]
+fn a_secured_run_over_three_hosts_is_the_run_on_one_and_admits_no_stranger() {
+    let dir = scratch("hosts-secured");
+    let scenario = short_jnc02(&dir);
+    let one = dir.join("one");
+    let out = etiquette(
+        &[
+            "run",
+            scenario.to_str().unwrap(),
+            "--out",
+            one.to_str().unwrap(),
+        ],
+        RUN_DEADLINE,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let id = format!("hosts-secured-{}", std::process::id());
+    let creds = dir.join("credentials");
+    let out = etiquette(
+        &[
+            "credentials",
+            scenario.to_str().unwrap(),
+            "--run-id",
+            &id,
+            "--out",
+            creds.to_str().unwrap(),
+        ],
+        RUN_DEADLINE,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    let hosts = Hosts::new();
+    let with = ["--credentials", creds.to_str().unwrap()];
+    let _routers: Vec<Reaped> = (0..3)
+        .map(|h| router(&hosts, h, &[with[0], with[1], "--host", &h.to_string()]))
+        .collect();
+    let parts: Vec<PathBuf> = (0..3).map(|h| dir.join(format!("shard{h}"))).collect();
+    // a launcher without the run's credentials does not get on host 1's bus
+    let (stranger, said) = shard(
+        &hosts,
+        1,
+        &scenario,
+        &id,
+        &dir.join("stranger"),
+        &["--insecure"],
+    );
+    assert_eq!(finish(stranger, "the stranger"), Some(2));
+    let said: Vec<String> = said.iter().collect();
+    assert!(
+        said.iter()
+            .any(|l| l.contains("cannot open the zenoh session")),
+        "{said:?}"
+    );
+    let shards: Vec<_> = (0..3)
+        .map(|h| shard(&hosts, h, &scenario, &id, &parts[h], &with))
+        .collect();
+    let mut codes = Vec::new();
+    for (h, (s, _)) in shards.into_iter().enumerate().rev() {
+        codes.push(finish(s, &format!("shard {h}")));
+    }
+    assert_eq!(codes, [Some(0); 3], "exit codes of shards 2, 1, 0");
+    let s = summary(&parts[0]);
+    assert_eq!(s["outcome"], "ok", "{s}");
+    assert_eq!(s["bus"], "secured");
+    assert!(
+        trajectories(&parts[0]) == trajectories(&one),
+        "three secured hosts gave another run than one"
+    );
 }

@@ -398,9 +398,11 @@ fn a_secured_run_is_the_open_run_and_its_credentials_stay_in_its_dictionary() {
     assert_eq!(manifest(&open)["bus"], "insecure");
     assert!(!open.join("bus").exists(), "an open run has no credentials");
 
-    // one per process of the run, each private to its owner
+    // one per process of the run (the world, the observer, each vehicle;
+    // and the shards' launchers and the routers of a run over several
+    // hosts), each private to its owner
     let m: Manifest = serde_json::from_value(manifest(&secured)).unwrap();
-    assert_eq!(dict.len(), m.demand.len() + 2, "{:?}", dict.keys());
+    assert_eq!(dict.len(), m.demand.len() + 4, "{:?}", dict.keys());
     use std::os::unix::fs::PermissionsExt as _;
     for f in ["dictionary", "observer"] {
         let mode = std::fs::metadata(secured.join("bus").join(f))

@@ -102,8 +102,14 @@ pub async fn run(
             ));
         }
     }
-    if matches!(opts.security, Security::Secured { .. }) && !opts.connect.is_empty() {
-        return Err("--connect: a run on external routers cannot be secured by the launcher (their dictionary and access list are not its own); add --insecure".into());
+    match (&opts.security, opts.connect.is_empty()) {
+        (Security::Secured { .. }, false) => {
+            return Err("--connect: a run on external routers cannot be secured by the launcher alone (their dictionary and access list are not its own); give it --credentials DIR drawn by `etiquette credentials` (and the routers the same), or add --insecure".into());
+        }
+        (Security::Given(_), true) => {
+            return Err("--credentials: only for a run on external routers (--connect); the embedded router draws its own".into());
+        }
+        _ => {}
     }
     let policy_tag = match opts.policy {
         Policy::LeastAction => String::new(),
@@ -113,7 +119,12 @@ pub async fn run(
         PathBuf::from("runs").join(format!("{}-{seed}{policy_tag}", scenario.name))
     });
     // an earlier run's agents' logs and credentials are not this run's
-    for old in ["agents", "bus"] {
+    let old_bus = if matches!(opts.security, Security::Given(_)) {
+        None
+    } else {
+        Some("bus")
+    };
+    for old in std::iter::once("agents").chain(old_bus) {
         if run_dir.join(old).exists() {
             std::fs::remove_dir_all(run_dir.join(old))
                 .map_err(|e| format!("cannot clear {}: {e}", run_dir.display()))?;
@@ -148,7 +159,7 @@ pub async fn run(
         prefix: prefix.clone(),
         version: env!("CARGO_PKG_VERSION").to_owned(),
         bus: match opts.security {
-            Security::Secured { .. } => BusSecurity::Secured,
+            Security::Secured { .. } | Security::Given(_) => BusSecurity::Secured,
             Security::Insecure => BusSecurity::Insecure,
         },
     };
@@ -189,24 +200,32 @@ pub async fn run(
         BusMode::Client(endpoints.clone())
     };
     let keys = Keys::new(&prefix);
+    let ids: Vec<_> = demand.iter().map(|a| a.id.clone()).collect();
     let secrets = match &opts.security {
-        Security::Secured { observer } => {
-            let ids: Vec<_> = demand.iter().map(|a| a.id.clone()).collect();
-            Some(RunSecurity::create(
-                &run_dir,
-                &keys,
-                &ids,
-                observer.clone(),
-            )?)
+        Security::Secured { observer } => Some(RunSecurity::create(
+            &run_dir.join("bus"),
+            &keys,
+            &ids,
+            observer.clone(),
+            0,
+        )?),
+        Security::Given(dir) => {
+            let s = RunSecurity::load(dir).map_err(|e| format!("--credentials: {e}"))?;
+            s.check(&keys, &ids)
+                .map_err(|e| format!("--credentials: {e}"))?;
+            Some(s)
         }
         Security::Insecure => None,
     };
     let mut config = bus::config(&mode)?;
-    if let Some(s) = &secrets {
-        bus::guard(&mut config, &s.dictionary, &s.acl)?;
+    match (&secrets, &opts.security) {
+        // a client of its host's router, as the launcher
+        (Some(s), Security::Given(_)) => bus::authenticate(&mut config, &s.launcher)?,
+        (Some(s), _) => bus::guard(&mut config, &s.dictionary, &s.acl)?,
+        (None, _) => {}
     }
     let session = bus::open_config(config).await?;
-    if let (Some(s), true) = (&secrets, opts.progress) {
+    if let (Some(s), Security::Secured { .. }, true) = (&secrets, &opts.security, opts.progress) {
         // the one place a generated password is shown
         let password = if s.observer_generated {
             format!(" password {}", s.observer.password())

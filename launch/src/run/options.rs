@@ -97,6 +97,11 @@ pub enum Security {
         /// The observer's credential (`--observer USER:PASSWORD`).
         observer: Option<Credential>,
     },
+    /// The credentials and access list drawn for a run over several hosts
+    /// (`etiquette credentials`), in this directory; every host's router
+    /// was opened with them (`etiquette router --credentials`), and this
+    /// launcher is a client of its host's (`--connect`).
+    Given(PathBuf),
     /// Open, as with external routers.
     Insecure,
 }
