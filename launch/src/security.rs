@@ -341,8 +341,9 @@ fn random_hex() -> Result<String, String> {
     let mut bytes = [0u8; 16];
     getrandom::fill(&mut bytes)
         .map_err(|e| format!("cannot draw random bits from the system: {e}"))?;
-    // a zenoh id's first byte may not be 0 (it would read shorter)
-    bytes[0] |= 1;
+    // a zenoh id may not start with a 0 digit ("leading 0s are not
+    // valid"): the first byte's high nibble is its first digit
+    bytes[0] |= 0x10;
     Ok(bytes.iter().map(|b| format!("{b:02x}")).collect())
 }
 
@@ -567,6 +568,13 @@ mod tests {
             "user:p\nw",
         ] {
             assert!(Credential::parse(bad).is_err(), "{bad:?} was accepted");
+        }
+        // every zenoh id drawn reads as one (1 in 16 began with 0 before)
+        for _ in 0..200 {
+            let id = random_hex().unwrap();
+            assert!(!id.starts_with('0'), "{id}");
+            let mut c = zenoh::Config::default();
+            c.insert_json5("id", &format!("\"{id}\"")).unwrap();
         }
         let c = Credential::generate("v0001").unwrap();
         assert_eq!(c.password().len(), 32);
