@@ -105,11 +105,6 @@ pub fn guard(c: &mut Config, dictionary: &Path, acl: &serde_json::Value) -> Resu
         .map_err(|e| format!("zenoh config access_control: {e}"))
 }
 
-/// Opens a session.
-pub async fn open(mode: &BusMode) -> Result<zenoh::Session, String> {
-    open_config(config(mode)?).await
-}
-
 /// Opens a session on a prepared configuration.
 pub async fn open_config(c: Config) -> Result<zenoh::Session, String> {
     zenoh::open(c)

@@ -305,14 +305,9 @@ fn short_jnc02(dir: &Path) -> PathBuf {
     path
 }
 
-fn trajectories(dir: &Path) -> Vec<u8> {
-    std::fs::read(dir.join("trajectories.csv")).unwrap()
-}
-
-#[test]
-fn a_run_over_three_hosts_is_the_run_on_one() {
-    let dir = scratch("hosts");
-    let scenario = short_jnc02(&dir);
+/// The same scenario and seed on one host (the embedded router): the run
+/// directory.
+fn one_host(dir: &Path, scenario: &Path) -> PathBuf {
     let one = dir.join("one");
     let out = etiquette(
         &[
@@ -328,6 +323,18 @@ fn a_run_over_three_hosts_is_the_run_on_one() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    one
+}
+
+fn trajectories(dir: &Path) -> Vec<u8> {
+    std::fs::read(dir.join("trajectories.csv")).unwrap()
+}
+
+#[test]
+fn a_run_over_three_hosts_is_the_run_on_one() {
+    let dir = scratch("hosts");
+    let scenario = short_jnc02(&dir);
+    let one = one_host(&dir, &scenario);
 
     let hosts = Hosts::new();
     let _routers: Vec<Reaped> = (0..3).map(|h| router(&hosts, h, &[])).collect();
@@ -422,21 +429,7 @@ fn a_shard_that_never_comes_is_reported() {
 fn a_secured_run_over_three_hosts_is_the_run_on_one_and_admits_no_stranger() {
     let dir = scratch("hosts-secured");
     let scenario = short_jnc02(&dir);
-    let one = dir.join("one");
-    let out = etiquette(
-        &[
-            "run",
-            scenario.to_str().unwrap(),
-            "--out",
-            one.to_str().unwrap(),
-        ],
-        RUN_DEADLINE,
-    );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let one = one_host(&dir, &scenario);
     let id = format!("hosts-secured-{}", std::process::id());
     let creds = dir.join("credentials");
     let out = etiquette(
