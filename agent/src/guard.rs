@@ -2,6 +2,8 @@
 //! zone still ahead (with the turns of [`etiquette_common::turns`]) and
 //! car-following on the range sensor.
 
+use std::collections::BTreeMap;
+
 use etiquette_common::run::{RouteZone, RunRoad};
 use etiquette_common::shield::{self, Bound, Leader, Seen};
 use etiquette_common::turns::{in_band, next_line, Binding, Turns, BIND_MARK_M, BIND_TICKS};
@@ -37,6 +39,9 @@ pub struct Hold {
     /// Whether its own turn held it: it is bound at the zone's line and
     /// the tick is not in its turn.
     pub out_of_turn: bool,
+    /// Under `--policy announce`: the vehicles whose announced order there
+    /// does not (yet) agree with its own.
+    pub unagreed: Vec<VehicleId>,
 }
 
 /// What the shield found this tick.
@@ -135,6 +140,7 @@ impl Shield<'_> {
         blind: bool,
         binding: &Binding,
         to_mark: bool,
+        unagreed: &BTreeMap<usize, Vec<VehicleId>>,
     ) -> Shielded {
         let p = self.p;
         let mut holds = Vec::new();
@@ -172,8 +178,10 @@ impl Shield<'_> {
             });
             let colour = self.turns.colour(z.zone, z.member.class);
             let out_of_turn = binding.bound_at(z.member.line) && !self.turns.in_turn(k, colour);
-            // the shield's rule (`shield::may_commit`), from the proofs above
-            if !out_of_turn && !blind && proven.iter().all(|&x| x) {
+            // the shield's rule (`shield::may_commit`), from the proofs
+            // above; and under `--policy announce`, the others' word
+            let unsaid = unagreed.get(&z.zone);
+            if !out_of_turn && !blind && proven.iter().all(|&x| x) && unsaid.is_none() {
                 continue;
             }
             let x = z.member.line - odom.s;
@@ -194,6 +202,7 @@ impl Shield<'_> {
                             .map(|((id, _), _)| (*id).clone())
                             .collect(),
                         out_of_turn,
+                        unagreed: unsaid.cloned().unwrap_or_default(),
                     });
                 }
                 u = held;

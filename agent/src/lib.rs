@@ -57,14 +57,15 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use etiquette_common::consensus::{decide_at, Decision, Observed, COMMIT_WITHIN_S};
+use announcements::Announcements;
+use etiquette_common::consensus::{decide_at, Decision, Observed, Policy, COMMIT_WITHIN_S};
 use etiquette_common::keys::{cell_of, cells_within, Keys};
 use etiquette_common::planner::{self, Approach, PlanKind};
 use etiquette_common::run::{ClockMode, Manifest, RouteZone, RunRoad, PARK_ROOM_M};
 use etiquette_common::shield;
 use etiquette_common::solver::Method;
 use etiquette_common::turns::{Binding, Turns, BIND_MARK_M};
-use etiquette_common::wire::{self, Beacon, Command, Message};
+use etiquette_common::wire::{self, Announce, Beacon, Command, Message};
 use etiquette_common::{Params, VehicleId};
 use sense::Sensor;
 use serde_json::json;
@@ -73,6 +74,8 @@ use zenoh::pubsub::Subscriber;
 use zenoh::qos::CongestionControl;
 use zenoh::Session;
 
+pub mod announcements;
+pub mod channel;
 pub mod guard;
 pub mod sense;
 pub mod usage;
@@ -142,11 +145,27 @@ struct Tracked {
     orders: Vec<(usize, Vec<VehicleId>)>,
 }
 
+/// What an agent put on the bus, per key family: messages and payload
+/// bytes (zenoh adds its framing and the key to each).
+type Sent = BTreeMap<&'static str, (u64, u64)>;
+
 /// One message on the bus, blocking rather than dropping when congested:
-/// lockstep relies on every beacon and command arriving.
-async fn publish(session: &Session, key: String, msg: &Message) -> Result<(), AgentError> {
+/// lockstep relies on every beacon and command arriving. Counted in
+/// `sent` by its key's family.
+async fn publish(
+    session: &Session,
+    keys: &Keys,
+    sent: &mut Sent,
+    key: String,
+    msg: &Message,
+) -> Result<(), AgentError> {
+    let payload = wire::encode(msg);
+    let family = keys.family(&key).map_or("other", |f| f.name());
+    let tally = sent.entry(family).or_default();
+    tally.0 += 1;
+    tally.1 += payload.len() as u64;
     session
-        .put(key, wire::encode(msg))
+        .put(key, payload)
         .congestion_control(CongestionControl::Block)
         .await
         .map_err(bus)
@@ -288,6 +307,29 @@ pub async fn run(
         })
         .await
         .map_err(bus)?;
+    // Under `--policy announce`, the others' decisions at this route's
+    // zones; under every other policy nothing of the kind is subscribed.
+    let announced = (m.policy == Policy::Announce)
+        .then(|| Arc::new(Mutex::new(Announcements::new(me.clone(), m))));
+    let mut _announce_subs = Vec::new();
+    if let Some(an) = &announced {
+        let points: BTreeSet<usize> = my_zones.iter().map(|z| z.zone).collect();
+        for point in points {
+            let an = Arc::clone(an);
+            _announce_subs.push(
+                session
+                    .declare_subscriber(keys.announce_at(point))
+                    .callback(move |sample| {
+                        if let Ok(mut an) = an.lock() {
+                            let bytes = sample.payload().to_bytes();
+                            an.receive(sample.key_expr().as_str(), &bytes, Instant::now());
+                        }
+                    })
+                    .await
+                    .map_err(bus)?,
+            );
+        }
+    }
     // 3. The audit files, before the token: an agent that cannot keep
     // its audit never takes the road (it exits, and its vehicle enters
     // lost).
@@ -338,6 +380,7 @@ pub async fn run(
         p: &p,
     };
     let mut plan: Option<Tracked> = None;
+    let mut sent = Sent::new();
     let dt = p.tick_s;
     let mut shutdown = std::pin::pin!(shutdown);
     loop {
@@ -361,13 +404,24 @@ pub async fn run(
                 .lock()
                 .map_err(|_| AgentError::Bus("sensor poisoned".into()))?;
             sn.deliver(k, Instant::now());
-            for mut f in sn.fault_log.drain(..) {
+            for mut f in sn.take_faults() {
                 f["k"] = json!(k);
                 f["t"] = json!(t);
                 writeln!(faults_out, "{f}")?;
             }
             (sn.known(k), sn.blind(k, BLIND_TICKS))
         };
+        if let Some(an) = &announced {
+            let mut an = an
+                .lock()
+                .map_err(|_| AgentError::Bus("announcements poisoned".into()))?;
+            an.deliver(k, Instant::now());
+            for mut f in an.take_faults() {
+                f["k"] = json!(k);
+                f["t"] = json!(t);
+                writeln!(faults_out, "{f}")?;
+            }
+        }
         let t0 = (k - 1) as f64 * dt;
         at_rest_ticks = if odom.v < AT_REST_MPS {
             at_rest_ticks + 1
@@ -664,7 +718,18 @@ pub async fn run(
         binding.publish(k, odom.s, &my_zones);
         let ahead = next.map_or(&[][..], |i| &my_zones[i..]);
         let to_mark = to_bind && odom.v < CRAWL_MPS;
-        let shielded = guard.apply(k, &odom, u, ahead, &known, blind, &binding, to_mark);
+        // under `--policy announce`: where the others have not said the
+        // order this agent holds, it keeps its chance to stop
+        let unagreed = match &announced {
+            Some(an) => an
+                .lock()
+                .map_err(|_| AgentError::Bus("announcements poisoned".into()))?
+                .unagreed(&me, k, chain, &decisions, &snapshot, &road),
+            None => BTreeMap::new(),
+        };
+        let shielded = guard.apply(
+            k, &odom, u, ahead, &known, blind, &binding, to_mark, &unagreed,
+        );
         stale_for = if shielded.stale { stale_for + 1 } else { 0 };
         u = shielded.u;
         let holds = shielded.holds;
@@ -676,7 +741,7 @@ pub async fn run(
                 "{}",
                 json!({"k": k, "t": t, "event": "shield", "action": "hold",
                        "id": me, "point": h.zone, "blind": blind, "unproven": h.unproven,
-                       "out_of_turn": h.out_of_turn})
+                       "out_of_turn": h.out_of_turn, "unagreed": h.unagreed})
             )?;
         }
         if holding {
@@ -708,19 +773,32 @@ pub async fn run(
             entered_at: arrival.time_s,
             hazard: false,
         };
+        // the decisions said out loud (`--policy announce` only), before
+        // the beacon: each reaches the others before the next odometry
+        if announced.is_some() {
+            for (z, d) in &decisions {
+                let said = Announce {
+                    id: me.clone(),
+                    k,
+                    point: z.zone as u32,
+                    order: d.order.clone(),
+                };
+                let key = keys.announce(z.zone, &me);
+                publish(&session, &keys, &mut sent, key, &Message::Announce(said)).await?;
+            }
+        }
         let (cx, cy) = cell_of(pose.position.x, pose.position.y, sensing.cell_m);
+        let key = keys.beacon(cx, cy, &me);
         publish(
             &session,
-            keys.beacon(cx, cy, &me),
+            &keys,
+            &mut sent,
+            key,
             &Message::Beacon(beacon.clone()),
         )
         .await?;
-        publish(
-            &session,
-            keys.cmd(&me),
-            &Message::Command(Command { k, accel: u }),
-        )
-        .await?;
+        let command = Message::Command(Command { k, accel: u });
+        publish(&session, &keys, &mut sent, keys.cmd(&me), &command).await?;
         // the CPU clock's window inside the wall clock's
         let cpu_ended = usage::thread_cpu_us();
         let took = u32::try_from(began.elapsed().as_micros()).unwrap_or(u32::MAX);
@@ -751,6 +829,11 @@ pub async fn run(
         .lock()
         .map(|sn| (sn.rejected.clone(), sn.received))
         .unwrap_or_default();
+    let announcements = announced.as_ref().and_then(|an| {
+        an.lock()
+            .ok()
+            .map(|an| json!({"received": an.received, "rejected": an.rejected}))
+    });
     std::fs::write(
         cfg.run_dir.join("agents").join(format!("{me}.counts.json")),
         json!({
@@ -760,6 +843,9 @@ pub async fn run(
             "decision_us": decision_us,
             "decision_cpu_us": decision_cpu_us,
             "slowest_decision": slowest.map(|(k, us)| json!({"k": k, "us": us})),
+            "sent": sent.iter().map(|(f, (n, b))| ((*f).to_owned(), json!({"messages": n, "bytes": b})))
+                .collect::<serde_json::Map<String, serde_json::Value>>(),
+            "announcements": announcements,
         })
         .to_string(),
     )?;

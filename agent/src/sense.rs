@@ -18,15 +18,16 @@
 //!    heard. Only delivered beacons exist for the decision.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
-use etiquette_common::faults::{BurstState, Fate, Faults};
 use etiquette_common::keys::Keys;
 use etiquette_common::road::Route;
 use etiquette_common::run::{ClockMode, Manifest};
 use etiquette_common::turns::STILL_M;
 use etiquette_common::wire::{self, Beacon, Message};
 use etiquette_common::{Params, VehicleId};
+
+use crate::channel::Channel;
 use serde_json::{json, Value};
 
 /// How many delivered beacons are kept per vehicle.
@@ -56,13 +57,6 @@ const RIVAL_CONFIRM: u32 = 3;
 /// Slack (m, m/s) on the physical checks: rounding, not driving.
 const SLACK: f64 = 0.05;
 
-/// When a held beacon becomes visible.
-#[derive(Clone, Copy, Debug)]
-enum Due {
-    Tick(u64),
-    Wall(Instant),
-}
-
 /// One vehicle as the agent last knew it at a decision time.
 #[derive(Clone, Debug)]
 pub struct Known {
@@ -81,8 +75,6 @@ pub struct Known {
 #[derive(Debug)]
 pub struct Sensor {
     me: VehicleId,
-    seed: u64,
-    faults: Faults,
     mode: ClockMode,
     params: Params,
     keys: Keys,
@@ -94,8 +86,7 @@ pub struct Sensor {
     /// Per sender, beacons that do not follow the anchor (or precede one)
     /// but follow each other: the last one and how many.
     rivals: BTreeMap<VehicleId, ((u64, f64, f64), u32)>,
-    bursts: BTreeMap<VehicleId, BurstState>,
-    held: Vec<(Due, Beacon)>,
+    channel: Channel<Beacon>,
     heard: BTreeMap<VehicleId, BTreeMap<u64, Beacon>>,
     /// Per sender, the `(stamp, s)` of its delivered beacons within
     /// [`STILL_M`] of the furthest one: how long it has stood still.
@@ -108,8 +99,6 @@ pub struct Sensor {
     /// Payloads heard on the beacon keys, rejected ones included.
     pub received: u64,
     logged: BTreeSet<(String, String)>,
-    /// Fault records not yet written out.
-    pub fault_log: Vec<Value>,
     /// The world's current tick, once the clock (or the odometry) told.
     now_k: Option<u64>,
 }
@@ -118,9 +107,8 @@ impl Sensor {
     /// A sensor for vehicle `me` of the run `m`, whose routes are `routes`.
     pub fn new(me: VehicleId, m: &Manifest, routes: Vec<Route>) -> Self {
         Self {
+            channel: Channel::new(me.clone(), m),
             me,
-            seed: m.seed,
-            faults: m.scenario.faults.clone(),
             mode: m.mode,
             params: m.scenario.params,
             keys: Keys::new(&m.prefix),
@@ -132,17 +120,19 @@ impl Sensor {
             routes,
             accepted: BTreeMap::new(),
             rivals: BTreeMap::new(),
-            bursts: BTreeMap::new(),
-            held: Vec::new(),
             heard: BTreeMap::new(),
             still: BTreeMap::new(),
             last_delivery: None,
             rejected: BTreeMap::new(),
             received: 0,
             logged: BTreeSet::new(),
-            fault_log: Vec::new(),
             now_k: None,
         }
+    }
+
+    /// The fault records not yet written out.
+    pub fn take_faults(&mut self) -> Vec<Value> {
+        std::mem::take(&mut self.channel.fault_log)
     }
 
     fn reject(&mut self, cause: &str, sender: &str) {
@@ -271,66 +261,17 @@ impl Sensor {
 
     /// Passes an accepted beacon through the fault model.
     fn admit(&mut self, b: Beacon, now: Instant) {
-        let base = b.k + 1;
-        let due = |extra: u32| match self.mode {
-            ClockMode::Lockstep => Due::Tick(base + u64::from(extra)),
-            ClockMode::Realtime => Due::Wall(now + Duration::from_millis(u64::from(extra))),
-        };
-        if !self.faults.any_channel_fault() {
-            self.held.push((due(0), b));
-            return;
-        }
-        let t = b.k as f64 * self.params.tick_s;
-        let burst = self.bursts.entry(b.id.clone()).or_default();
-        let fate = self.faults.fate(self.seed, &self.me, &b.id, b.k, t, burst);
-        match fate {
-            Fate::Dropped(cause) => {
-                self.fault_log.push(json!({
-                    "event": "fault", "fault": cause.name(), "receiver": self.me,
-                    "sender": b.id, "beacon_k": b.k,
-                }));
-            }
-            Fate::Deliver {
-                delay,
-                reordered,
-                duplicate_after,
-            } => {
-                if delay > 0 || reordered || duplicate_after.is_some() {
-                    self.fault_log.push(json!({
-                        "event": "fault",
-                        "fault": if reordered { "reorder" } else if delay > 0 { "delay" } else { "duplicate" },
-                        "receiver": self.me, "sender": b.id, "beacon_k": b.k,
-                        "delay": delay, "duplicate": duplicate_after.is_some(),
-                    }));
-                }
-                if let Some(after) = duplicate_after {
-                    // in realtime a duplicate trails by the fixed delay, or 1 ms
-                    let gap = match self.mode {
-                        ClockMode::Lockstep => after,
-                        ClockMode::Realtime => (self.faults.delay as u32).max(1),
-                    };
-                    self.held.push((due(delay + gap), b.clone()));
-                }
-                self.held.push((due(delay), b));
-            }
-        }
+        let (id, k) = (b.id.clone(), b.k);
+        let mut fields = serde_json::Map::new();
+        fields.insert("beacon_k".into(), json!(k));
+        self.channel.admit(b, &id, &id, k, now, fields);
     }
 
     /// Delivers everything due by tick `k` (lockstep) or by `now`
     /// (realtime).
     pub fn deliver(&mut self, k: u64, now: Instant) {
         self.now_k = Some(self.now_k.map_or(k, |n| n.max(k)));
-        let mut i = 0;
-        while i < self.held.len() {
-            let ready = match self.held[i].0 {
-                Due::Tick(d) => d <= k,
-                Due::Wall(w) => w <= now,
-            };
-            if !ready {
-                i += 1;
-                continue;
-            }
-            let (_, b) = self.held.swap_remove(i);
+        for b in self.channel.due(k, now) {
             let mine = self.heard.entry(b.id.clone()).or_default();
             if mine.contains_key(&b.k) {
                 let id = b.id.to_string();

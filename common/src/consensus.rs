@@ -61,6 +61,29 @@ pub enum Policy {
     LeastAction,
     /// First come, first served by network entry time (the baseline).
     Fcfs,
+    /// The control group: least action with every decision said out loud.
+    /// Each agent also publishes the order it chose at each zone
+    /// ([`crate::wire::Announce`]), and gives up its last chance to stop
+    /// before a zone only when every coupled vehicle's latest announced
+    /// order there places the two of them as its own does. The order it
+    /// computes is least action's.
+    Announce,
+}
+
+impl Policy {
+    /// The name on the command line and in the record.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::LeastAction => "least-action",
+            Self::Fcfs => "fcfs",
+            Self::Announce => "announce",
+        }
+    }
+
+    /// Whether any decision crosses the wire under this policy.
+    pub fn communicates(self) -> bool {
+        matches!(self, Self::Announce)
+    }
 }
 
 /// A vehicle as observed in a snapshot.
@@ -422,7 +445,7 @@ pub fn decide_at(
     let n_overdue = late.len();
     prefix.extend(late);
     let (best, second) = match policy {
-        Policy::LeastAction => {
+        Policy::LeastAction | Policy::Announce => {
             let (best, second) = if runner_up_wanted {
                 pb.solve_best_two(method, &prefix)
             } else {

@@ -11,6 +11,7 @@
 //! | `<root>/<run>/cmd/<id>` | agent → world | [`crate::wire::Command`] |
 //! | `<root>/<run>/cell/<cx>/<cy>/<id>` | agent → agents watching the cell | [`crate::wire::Beacon`] |
 //! | liveliness `<root>/<run>/alive/<id>` | agent | up / gone |
+//! | `<root>/<run>/announce/<point>/<id>` | agent → agents with `point` on their route; only under `--policy announce` | [`crate::wire::Announce`] |
 //! | `<root>/<run>/record/<shard>/<file>` | launcher of shard `shard` → shard 0's | one file of its agents' record, as written |
 //! | `<root>/<run>/part/<shard>` | launcher of shard `shard` → shard 0's | `{"files": n}`: its record is complete |
 //! | `<root>/<run>/over` | launcher of shard 0 → the other shards' | empty: the world has ended |
@@ -39,6 +40,25 @@ pub enum Family {
     Part(usize),
     /// `over`
     Over,
+    /// `announce/<point>/<id>`
+    Announce(usize, String),
+}
+
+impl Family {
+    /// The family's name, for counting a run's traffic by family.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Clock => "clock",
+            Self::Odometry(_) => "odom",
+            Self::Command(_) => "cmd",
+            Self::Cell(..) => "cell",
+            Self::Alive(_) => "alive",
+            Self::Record(..) => "record",
+            Self::Part(_) => "part",
+            Self::Over => "over",
+            Self::Announce(..) => "announce",
+        }
+    }
 }
 
 /// The keys of one run.
@@ -108,6 +128,29 @@ impl Keys {
         format!("{}/cell/{cx}/{cy}/*", self.base)
     }
 
+    /// A vehicle's announced order at a conflict point (`--policy
+    /// announce` only).
+    pub fn announce(&self, point: usize, id: &VehicleId) -> String {
+        format!("{}/announce/{point}/{id}", self.base)
+    }
+
+    /// Every announcement at a conflict point.
+    pub fn announce_at(&self, point: usize) -> String {
+        format!("{}/announce/{point}/*", self.base)
+    }
+
+    /// A vehicle's announcements at any point (what an access-control
+    /// list lets it put).
+    pub fn announce_any_point(&self, id: &VehicleId) -> String {
+        format!("{}/announce/*/{id}", self.base)
+    }
+
+    /// Every announcement of the run (what an access-control list lets a
+    /// vehicle hear).
+    pub fn announce_all(&self) -> String {
+        format!("{}/announce/**", self.base)
+    }
+
     /// A vehicle's liveliness token.
     pub fn alive(&self, id: &VehicleId) -> String {
         format!("{}/alive/{id}", self.base)
@@ -159,6 +202,9 @@ impl Keys {
                 Some(Family::Record(shard.parse().ok()?, (*file).to_owned()))
             }
             ["part", shard] => Some(Family::Part(shard.parse().ok()?)),
+            ["announce", point, id] if id_ok(id) => {
+                Some(Family::Announce(point.parse().ok()?, (*id).to_owned()))
+            }
             ["cell", cx, cy, id] if id_ok(id) => Some(Family::Cell(
                 cx.parse().ok()?,
                 cy.parse().ok()?,
@@ -233,6 +279,11 @@ mod tests {
         );
         assert_eq!(k.family(&k.part(1)), Some(Family::Part(1)));
         assert_eq!(k.family(&k.over()), Some(Family::Over));
+        assert_eq!(
+            k.family(&k.announce(4, &id)),
+            Some(Family::Announce(4, "v0001".into()))
+        );
+        assert_eq!(k.family("etiquette/v1/t1/announce/x/v0001"), None);
         assert_eq!(k.family("etiquette/v1/t1/order/v0001"), None);
         assert_eq!(k.family("etiquette/v1/t2/clock"), None);
         assert!(

@@ -32,10 +32,13 @@
 //! - [`keys`]: key expressions under a versioned root, and spatial cells.
 //! - [`consensus`]: one agent's decision at a conflict point from a shared
 //!   snapshot (coupled group, committed prefix, order).
+//! - [`announce`]: the control group's rule, when decisions are said out
+//!   loud (`--policy announce`).
 //! - [`snapshot`]: the `etiquette solve` input format and its validation.
 //! - [`scenario`]: the scenario format (network, flows, sensing, params),
 //!   its validation, and the seeded demand draw.
 
+pub mod announce;
 pub mod consensus;
 pub mod dynamics;
 pub mod faults;

@@ -6,8 +6,10 @@
 //! Decoding never panics: garbage, truncated or trailing bytes, an unknown
 //! version or kind, and non-finite numbers are typed errors.
 //!
-//! There is deliberately no message that carries an order, a slot, a plan or
-//! an intention: agents share only their state.
+//! Under the default policies no message carries an order, a slot, a plan
+//! or an intention: agents share only their state. Only the control group
+//! (`--policy announce`) says its decisions, in [`Announce`], on a key
+//! family of its own.
 
 use std::fmt;
 
@@ -100,6 +102,21 @@ pub struct Beacon {
     pub hazard: bool,
 }
 
+/// One agent's decision at one conflict zone, said out loud: sent only
+/// under `--policy announce` ([`crate::consensus::Policy::Announce`]), on
+/// `announce/<point>/<id>`, every tick the agent decides that zone.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Announce {
+    /// Who decided.
+    pub id: VehicleId,
+    /// The tick it decided at.
+    pub k: u64,
+    /// The conflict point (its index in the run's road).
+    pub point: u32,
+    /// The order it chose there, first to enter first.
+    pub order: Vec<VehicleId>,
+}
+
 /// Any message of a run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Message {
@@ -111,6 +128,8 @@ pub enum Message {
     Command(Command),
     /// See [`Beacon`].
     Beacon(Beacon),
+    /// See [`Announce`].
+    Announce(Announce),
 }
 
 impl Message {
@@ -120,6 +139,7 @@ impl Message {
             Self::Odometry(_) => 2,
             Self::Command(_) => 3,
             Self::Beacon(_) => 4,
+            Self::Announce(_) => 5,
         }
     }
 
@@ -135,6 +155,7 @@ impl Message {
             Self::Beacon(m) => [m.s, m.v, m.a, m.x, m.y, m.heading, m.length, m.entered_at]
                 .iter()
                 .all(|x| x.is_finite()),
+            Self::Announce(_) => true,
         }
     }
 }
@@ -206,6 +227,7 @@ pub fn encode(m: &Message) -> Vec<u8> {
         Message::Odometry(x) => bincode::serde::encode_to_vec(x, config()),
         Message::Command(x) => bincode::serde::encode_to_vec(x, config()),
         Message::Beacon(x) => bincode::serde::encode_to_vec(x, config()),
+        Message::Announce(x) => bincode::serde::encode_to_vec(x, config()),
     };
     // Encoding plain structs into a Vec cannot fail; an empty body would be
     // rejected by every decoder anyway.
@@ -235,6 +257,7 @@ pub fn decode(bytes: &[u8]) -> Result<Message, WireError> {
         2 => Message::Odometry(body(rest)?),
         3 => Message::Command(body(rest)?),
         4 => Message::Beacon(body(rest)?),
+        5 => Message::Announce(body(rest)?),
         k => return Err(WireError::Kind(*k)),
     };
     if !m.all_finite() {
@@ -273,6 +296,12 @@ mod tests {
                 length: 4.5,
                 entered_at: 2.0,
                 hazard: false,
+            }),
+            Message::Announce(Announce {
+                id: "v0002".into(),
+                k: 9,
+                point: 3,
+                order: vec!["v0002".into(), "v0001".into()],
             }),
         ]
     }

@@ -137,9 +137,14 @@ enum Command {
         /// Output directory (default: sweeps/<scenario>).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// The agents' ordering policy.
-        #[arg(long, value_enum, default_value_t = PolicyArg::LeastAction)]
-        policy: PolicyArg,
+        /// The policies, side by side in every cell (comma-separated).
+        #[arg(
+            long,
+            value_enum,
+            value_delimiter = ',',
+            default_value = "least-action"
+        )]
+        policy: Vec<PolicyArg>,
         /// Wall-clock seconds to wait for an agent: for its command before declaring
         /// it unresponsive; for its liveliness token before its vehicle enters lost.
         #[arg(long, default_value_t = 10.0, value_parser = parse_timeout)]
@@ -207,6 +212,10 @@ enum Command {
         /// How many hosts (routers) the run spans.
         #[arg(long, value_name = "N", default_value_t = 3)]
         hosts: usize,
+        /// The run's ordering policy (a control policy's vehicles may also
+        /// say their decisions).
+        #[arg(long, value_enum, default_value_t = PolicyArg::LeastAction)]
+        policy: PolicyArg,
     },
     /// Write report.html for a run directory (sweep.html for a sweep
     /// directory, one with sweep.csv). Exit 0 written, 2 bad input.
@@ -487,8 +496,32 @@ enum ModeArg {
 enum PolicyArg {
     /// The least-action order (the model).
     LeastAction,
-    /// First come, first served by free arrival time (the baseline).
+    /// First come, first served by network entry time (the baseline).
     Fcfs,
+    /// Control group: least action, every decision announced; a vehicle
+    /// commits only when the coupled vehicles' announcements agree.
+    Announce,
+}
+
+impl From<PolicyArg> for Policy {
+    fn from(p: PolicyArg) -> Self {
+        match p {
+            PolicyArg::LeastAction => Self::LeastAction,
+            PolicyArg::Fcfs => Self::Fcfs,
+            PolicyArg::Announce => Self::Announce,
+        }
+    }
+}
+
+/// `items` in their first order, each once.
+fn dedup<T: PartialEq>(items: impl IntoIterator<Item = T>) -> Vec<T> {
+    let mut out = Vec::new();
+    for x in items {
+        if !out.contains(&x) {
+            out.push(x);
+        }
+    }
+    out
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -579,10 +612,7 @@ pub fn main_entry() -> ExitCode {
                     ModeArg::Lockstep => ClockMode::Lockstep,
                     ModeArg::Realtime => ClockMode::Realtime,
                 },
-                policy: match policy {
-                    PolicyArg::LeastAction => Policy::LeastAction,
-                    PolicyArg::Fcfs => Policy::Fcfs,
-                },
+                policy: policy.into(),
                 listen,
                 connect,
                 out,
@@ -698,7 +728,16 @@ pub fn main_entry() -> ExitCode {
             out,
             observer,
             hosts,
-        } => match crate::security::draw_for_run(&scenario, seed, &run_id, &out, observer, hosts) {
+            policy,
+        } => match crate::security::draw_for_run(
+            &scenario,
+            seed,
+            &run_id,
+            &out,
+            observer,
+            hosts,
+            policy.into(),
+        ) {
             Ok(users) => {
                 sayln!(
                     "credentials for run {run_id}: {users} users in {} (0600); give {} to every host's `etiquette router --credentials` and `etiquette run --credentials`",
@@ -746,10 +785,7 @@ pub fn main_entry() -> ExitCode {
                 seeds,
                 jobs: jobs
                     .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
-                policy: match policy {
-                    PolicyArg::LeastAction => Policy::LeastAction,
-                    PolicyArg::Fcfs => Policy::Fcfs,
-                },
+                policies: dedup(policy.into_iter().map(Policy::from)),
                 faults: FaultOverrides {
                     jitter,
                     reorder,

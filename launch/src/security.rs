@@ -22,6 +22,7 @@ use std::io::Write as _;
 use std::os::unix::fs::{OpenOptionsExt as _, PermissionsExt as _};
 use std::path::{Path, PathBuf};
 
+use etiquette_common::consensus::Policy;
 use etiquette_common::keys::{Keys, ROOT};
 use etiquette_common::VehicleId;
 use serde_json::{json, Value};
@@ -159,6 +160,7 @@ impl RunSecurity {
         ids: &[VehicleId],
         observer: Option<Credential>,
         hosts: usize,
+        policy: Policy,
     ) -> Result<Self, String> {
         let taken = |u: &str| {
             [WORLD_USER, LAUNCHER_USER, ROUTER_USER].contains(&u)
@@ -196,7 +198,7 @@ impl RunSecurity {
         write_private(&dictionary_path, dictionary.as_bytes())?;
         let observer_file = dir.join("observer");
         write_private(&observer_file, line(&observer).as_bytes())?;
-        let acl = acl(keys, ids, &observer.user, &router_ids);
+        let acl = acl(keys, ids, &observer.user, &router_ids, policy);
         if !router_ids.is_empty() {
             let path = dir.join("routers");
             std::fs::write(&path, router_ids.join("\n") + "\n")
@@ -277,8 +279,24 @@ impl RunSecurity {
 
     /// Whether these credentials were drawn for this run: its key prefix
     /// in the access list, a credential for each of its vehicles.
-    pub fn check(&self, keys: &Keys, ids: &[VehicleId]) -> Result<(), String> {
+    pub fn check(&self, keys: &Keys, ids: &[VehicleId], policy: Policy) -> Result<(), String> {
         let prefix = format!("{}/", keys.base());
+        let announce = keys.announce_all();
+        let lets_announce = self.acl["rules"].as_array().is_some_and(|rules| {
+            rules.iter().any(|r| {
+                r["key_exprs"]
+                    .as_array()
+                    .is_some_and(|ks| ks.iter().any(|k| k.as_str() == Some(announce.as_str())))
+            })
+        });
+        if lets_announce != (policy == Policy::Announce) {
+            return Err(format!(
+                "{}: drawn for another policy (this run's is {}; draw them with --policy {})",
+                self.dictionary.display(),
+                policy.name(),
+                policy.name()
+            ));
+        }
         let for_run = self.acl["rules"].as_array().is_some_and(|rules| {
             rules.iter().any(|r| {
                 r["key_exprs"].as_array().is_some_and(|ks| {
@@ -320,6 +338,7 @@ pub fn draw_for_run(
     out: &Path,
     observer: Option<Credential>,
     hosts: usize,
+    policy: Policy,
 ) -> Result<usize, String> {
     if hosts == 0 {
         return Err("--hosts 0: a run spans at least one host".into());
@@ -332,7 +351,7 @@ pub fn draw_for_run(
     let s = etiquette_common::scenario::Scenario::load(scenario).map_err(|e| e.to_string())?;
     let demand = s.draw_demand(seed.unwrap_or(s.seed));
     let ids: Vec<VehicleId> = demand.iter().map(|a| a.id.clone()).collect();
-    let sec = RunSecurity::create(out, &Keys::new(run_id), &ids, observer, hosts)?;
+    let sec = RunSecurity::create(out, &Keys::new(run_id), &ids, observer, hosts, policy)?;
     Ok(sec.vehicles.len() + 5)
 }
 
@@ -378,8 +397,17 @@ fn write_private(path: &Path, bytes: &[u8]) -> Result<(), String> {
 ///
 /// Nobody may put a `delete`, query or declare a queryable. The launcher's
 /// own session is the router's, no subject of the list.
-pub fn acl(keys: &Keys, ids: &[VehicleId], observer: &str, router_ids: &[String]) -> Value {
+pub fn acl(
+    keys: &Keys,
+    ids: &[VehicleId],
+    observer: &str,
+    router_ids: &[String],
+    policy: Policy,
+) -> Value {
     let k = |suffix: &str| format!("{}/{suffix}", keys.base());
+    // only a control policy's vehicles may say their decisions: under the
+    // default ones the router itself keeps every decision off the wire
+    let announce = policy == Policy::Announce;
     let rule = |id: String, messages: &[&str], flow: &str, key_exprs: Vec<String>| {
         json!({
             "id": id,
@@ -389,7 +417,10 @@ pub fn acl(keys: &Keys, ids: &[VehicleId], observer: &str, router_ids: &[String]
             "key_exprs": key_exprs,
         })
     };
-    let hears = vec![k("cell/**"), k("clock")];
+    let mut hears = vec![k("cell/**"), k("clock")];
+    if announce {
+        hears.push(keys.announce_all());
+    }
     // the observer's: the whole root, not only the run's prefix, so that a
     // tool may subscribe to `etiquette/v1/**` (a subscription is judged by
     // its own key expression, which a rule must include); the router
@@ -512,12 +543,11 @@ pub fn acl(keys: &Keys, ids: &[VehicleId], observer: &str, router_ids: &[String]
     ];
     for id in ids {
         let own = |what: &str| format!("{id}-{what}");
-        rules.push(rule(
-            own("put"),
-            &["put"],
-            "ingress",
-            vec![keys.beacon_any_cell(id), keys.cmd(id)],
-        ));
+        let mut puts = vec![keys.beacon_any_cell(id), keys.cmd(id)];
+        if announce {
+            puts.push(keys.announce_any_point(id));
+        }
+        rules.push(rule(own("put"), &["put"], "ingress", puts));
         rules.push(rule(
             own("token"),
             &["liveliness_token"],
@@ -586,7 +616,13 @@ mod tests {
     fn the_acl_lets_each_vehicle_put_only_its_own_keys() {
         let keys = Keys::new("r1");
         let ids: Vec<VehicleId> = vec!["v0001".into(), "v0002".into()];
-        let acl = acl(&keys, &ids, "observer", &["1a2b".to_owned()]);
+        let acl = acl(
+            &keys,
+            &ids,
+            "observer",
+            &["1a2b".to_owned()],
+            Policy::LeastAction,
+        );
         // zenoh reads it (unknown fields are rejected there)
         let mut c = zenoh::Config::default();
         c.insert_json5("access_control", &acl.to_string()).unwrap();

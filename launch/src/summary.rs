@@ -69,7 +69,7 @@ pub struct Summary {
     pub sim_s: f64,
     /// The seed.
     pub seed: u64,
-    /// `least-action` or `fcfs`.
+    /// `least-action`, `fcfs` or `announce`.
     pub policy: Value,
     /// `lockstep` or `realtime`.
     pub mode: Value,
@@ -109,10 +109,44 @@ pub struct Summary {
     /// agent end): `injected crash (SIGKILL) at 20.0 s`, `exited with signal: 9
     /// (SIGKILL)`, ...
     pub lost_causes: BTreeMap<String, String>,
+    /// What the agents put on the wire, per key family (`cell`, `cmd`,
+    /// `announce`, ...), per vehicle per second of driving: the control
+    /// policies' price in messages and payload bytes.
+    pub wire_per_vehicle_s: BTreeMap<String, WireRate>,
     /// Anything else the launcher measured.
     #[serde(flatten)]
     pub extra: BTreeMap<String, Value>,
 }
+
+/// Traffic of one key family, per vehicle per second of driving.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct WireRate {
+    /// Messages.
+    pub messages: f64,
+    /// Payload bytes (zenoh adds its framing and the key to each).
+    pub bytes: f64,
+}
+
+impl Summary {
+    /// Messages and bytes per vehicle per second of the families that
+    /// carry decisions (`announce`): zero under the default policies.
+    pub fn decision_traffic(&self) -> WireRate {
+        let mut r = WireRate {
+            messages: 0.0,
+            bytes: 0.0,
+        };
+        for (family, w) in &self.wire_per_vehicle_s {
+            if DECISION_FAMILIES.contains(&family.as_str()) {
+                r.messages += w.messages;
+                r.bytes += w.bytes;
+            }
+        }
+        r
+    }
+}
+
+/// The key families that carry decisions, only under a control policy.
+pub const DECISION_FAMILIES: [&str; 1] = ["announce"];
 
 /// One conflict zone's share of the summary.
 #[derive(Debug, Clone, Serialize)]
@@ -279,6 +313,9 @@ pub struct AgentCounts {
     pub decision_cpu_us: Vec<u32>,
     /// The slowest decision: its time (µs), vehicle and tick.
     pub slowest_decision: Option<(u32, String, u64)>,
+    /// What the agents put on the bus, per key family: messages and
+    /// payload bytes, over all agents.
+    pub sent: BTreeMap<String, (u64, u64)>,
 }
 
 /// Merges the agents' fault records into `events.jsonl` (once: the merged
@@ -304,6 +341,20 @@ pub fn merge_agent_records(run_dir: &Path) -> Result<AgentCounts, String> {
             if let Some(o) = v.get("rejected").and_then(Value::as_object) {
                 for (cause, n) in o {
                     *out.rejected.entry(cause.clone()).or_default() += n.as_u64().unwrap_or(0);
+                }
+            }
+            // announcements (`--policy announce`) rejected, by cause
+            if let Some(o) = v["announcements"]["rejected"].as_object() {
+                for (cause, n) in o {
+                    *out.rejected.entry(format!("announce:{cause}")).or_default() +=
+                        n.as_u64().unwrap_or(0);
+                }
+            }
+            if let Some(o) = v.get("sent").and_then(Value::as_object) {
+                for (family, t) in o {
+                    let tally = out.sent.entry(family.clone()).or_default();
+                    tally.0 += t["messages"].as_u64().unwrap_or(0);
+                    tally.1 += t["bytes"].as_u64().unwrap_or(0);
                 }
             }
             let n = |k: &str| v.get(k).and_then(Value::as_u64);
@@ -673,6 +724,22 @@ pub fn summarize(
             ((rate * 1000.0).round() / 1000.0).into(),
         );
     }
+    let round3 = |x: f64| (x * 1000.0).round() / 1000.0;
+    let wire_per_vehicle_s = if agent_s > 0.0 {
+        counts
+            .sent
+            .iter()
+            .map(|(family, &(n, bytes))| {
+                let rate = WireRate {
+                    messages: round3(n as f64 / agent_s),
+                    bytes: round3(bytes as f64 / agent_s),
+                };
+                (family.clone(), rate)
+            })
+            .collect()
+    } else {
+        BTreeMap::new()
+    };
     let mut rejected: BTreeMap<String, u64> = world
         .get("rejected_messages")
         .and_then(Value::as_object)
@@ -740,6 +807,7 @@ pub fn summarize(
         peak_in_network: world["peak_in_network"].as_u64().unwrap_or(0) as usize,
         peak_agents_queued: 0,
         lost_causes: BTreeMap::new(),
+        wire_per_vehicle_s,
         extra,
     })
 }

@@ -2,7 +2,10 @@
 //! multi-process run.
 //!
 //! Cells run `jobs` at a time, each with its own embedded router on its own
-//! free port and its own key prefix, into `<out>/drop<P>-delay<D>-seed<S>/`.
+//! free port and its own key prefix, into `<out>/drop<P>-delay<D>-seed<S>/`
+//! (`…-seed<S>-<policy>/` for a policy other than least action). With
+//! several policies (`--policy least-action,fcfs,announce`) every cell and
+//! seed runs under each, and the table puts them side by side.
 //! The other faults of [`SweepOptions::faults`] (`--jitter`, `--reorder`,
 //! `--duplicate`) apply to every cell. `sweep.csv` has one row per cell and
 //! seed, with the run's [`Outcome`]; `sweep.md` aggregates over seeds per
@@ -43,8 +46,8 @@ pub struct SweepOptions {
     pub jobs: usize,
     /// Output directory.
     pub out: PathBuf,
-    /// Ordering policy.
-    pub policy: Policy,
+    /// Ordering policies, side by side in every cell.
+    pub policies: Vec<Policy>,
     /// Other faults, applied to every cell.
     pub faults: FaultOverrides,
     /// Per-agent timeout of each run.
@@ -58,6 +61,8 @@ pub struct SweepOptions {
 /// One finished cell.
 #[derive(Debug, Clone)]
 pub struct Cell {
+    /// The policy it ran.
+    pub policy: Policy,
     /// Drop probability.
     pub drop: f64,
     /// Delay.
@@ -185,11 +190,16 @@ pub async fn sweep(
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<SweepOutcome, String> {
     let (lo, hi) = opts.seeds;
-    let mut todo: Vec<(f64, f64, u64)> = Vec::new();
+    if opts.policies.is_empty() {
+        return Err("--policy: no policy given".into());
+    }
+    let mut todo: Vec<(Policy, f64, f64, u64)> = Vec::new();
     for &d in &opts.drops {
         for &l in &opts.delays {
             for s in lo..=hi {
-                todo.push((d, l, s));
+                for &policy in &opts.policies {
+                    todo.push((policy, d, l, s));
+                }
             }
         }
     }
@@ -209,13 +219,19 @@ pub async fn sweep(
         workers.spawn(async move {
             loop {
                 let next = queue.lock().ok().and_then(|mut q| q.pop());
-                let Some((drop, delay, seed)) = next else { break };
+                let Some((policy, drop, delay, seed)) = next else { break };
                 if *stop_rx.borrow() {
                     break;
                 }
-                let run_dir = opts
-                    .out
-                    .join(format!("drop{}-delay{}-seed{seed}", tag(drop), tag(delay)));
+                let suffix = match policy {
+                    Policy::LeastAction => String::new(),
+                    other => format!("-{}", other.name()),
+                };
+                let run_dir = opts.out.join(format!(
+                    "drop{}-delay{}-seed{seed}{suffix}",
+                    tag(drop),
+                    tag(delay)
+                ));
                 let mut faults = opts.faults.clone();
                 faults.drop = Some(drop);
                 faults.delay = Some(delay);
@@ -223,7 +239,7 @@ pub async fn sweep(
                     scenario: opts.scenario.clone(),
                     seed: Some(seed),
                     mode: ClockMode::Lockstep,
-                    policy: opts.policy,
+                    policy,
                     listen: None,
                     connect: Vec::new(),
                     out: Some(run_dir.clone()),
@@ -254,7 +270,8 @@ pub async fn sweep(
                 let Ok(mut d) = done.lock() else { break };
                 let line = match &result {
                     Ok(s) => format!(
-                        "drop {drop} delay {delay} seed {seed}: {}{}, {} violations, pairwise agreement {}, {}/{} completed, {:.0} veh/h",
+                        "{} drop {drop} delay {delay} seed {seed}: {}{}, {} violations, pairwise agreement {}, {}/{} completed, {:.0} veh/h",
+                        policy.name(),
                         s.outcome.name(),
                         process_failure.as_deref().map_or(String::new(), |f| format!(" ({f})")),
                         s.violations,
@@ -263,9 +280,10 @@ pub async fn sweep(
                         s.vehicles,
                         s.throughput_veh_h
                     ),
-                    Err(e) => format!("drop {drop} delay {delay} seed {seed}: FAILED: {e}"),
+                    Err(e) => format!("{} drop {drop} delay {delay} seed {seed}: FAILED: {e}", policy.name()),
                 };
                 d.push(Cell {
+                    policy,
                     drop,
                     delay,
                     seed,
@@ -302,10 +320,13 @@ pub async fn sweep(
         eprintln!();
     }
     let mut cells = done.lock().map(|d| d.clone()).unwrap_or_default();
+    let rank = |p: Policy| opts.policies.iter().position(|&x| x == p);
     cells.sort_by(|a, b| {
-        (a.drop, a.delay, a.seed)
-            .partial_cmp(&(b.drop, b.delay, b.seed))
-            .unwrap_or(std::cmp::Ordering::Equal)
+        a.drop
+            .total_cmp(&b.drop)
+            .then(a.delay.total_cmp(&b.delay))
+            .then(rank(a.policy).cmp(&rank(b.policy)))
+            .then(a.seed.cmp(&b.seed))
     });
     let csv = opts.out.join("sweep.csv");
     let md = opts.out.join("sweep.md");
@@ -329,7 +350,7 @@ fn write(path: &Path, text: &str) -> Result<(), String> {
 }
 
 /// The CSV header; the row writer below follows it.
-pub const CSV_HEADER: &str = "drop,delay,seed,outcome,vehicles,completed,queued_outside_at_end,in_network_at_end,lost,blocked,violations,pairwise_agreement,pair_ticks,group_agreement,disagreement_episodes,commit_agreement,decisions,deadlocks,longest_standstill_s,longest_no_progress_s,throughput_veh_h,mean_delay_s,p95_delay_s,min_separation_m,mean_batch_length,faults_injected,shield_ticks,jitter,reorder,duplicate,wall_s,error,run_dir";
+pub const CSV_HEADER: &str = "policy,drop,delay,seed,outcome,vehicles,completed,queued_outside_at_end,in_network_at_end,lost,blocked,violations,pairwise_agreement,pair_ticks,group_agreement,disagreement_episodes,commit_agreement,decisions,deadlocks,longest_standstill_s,longest_no_progress_s,throughput_veh_h,mean_delay_s,p95_delay_s,min_separation_m,mean_batch_length,faults_injected,shield_ticks,decision_msgs_per_veh_s,decision_bytes_per_veh_s,beacon_msgs_per_veh_s,beacon_bytes_per_veh_s,jitter,reorder,duplicate,wall_s,error,run_dir";
 
 /// A CSV field that may hold commas or quotes: quoted, `"` doubled.
 fn quoted(text: &str) -> String {
@@ -342,8 +363,12 @@ fn to_csv(opts: &SweepOptions, cells: &[Cell]) -> String {
     let opt = |x: Option<f64>| x.map_or(String::new(), |v| format!("{v}"));
     let f = &opts.faults;
     for c in cells {
-        let mut row: Vec<String> =
-            vec![c.drop.to_string(), c.delay.to_string(), c.seed.to_string()];
+        let mut row: Vec<String> = vec![
+            c.policy.name().to_owned(),
+            c.drop.to_string(),
+            c.delay.to_string(),
+            c.seed.to_string(),
+        ];
         match &c.result {
             Ok(s) => {
                 let extra = |k: &str| s.extra.get(k).map_or(String::new(), |v| v.to_string());
@@ -372,6 +397,10 @@ fn to_csv(opts: &SweepOptions, cells: &[Cell]) -> String {
                     format!("{:.3}", s.mean_batch_length),
                     extra("faults_injected"),
                     extra("shield_ticks"),
+                    format!("{:.3}", s.decision_traffic().messages),
+                    format!("{:.1}", s.decision_traffic().bytes),
+                    format!("{:.3}", beacons(s).messages),
+                    format!("{:.1}", beacons(s).bytes),
                     opt(f.jitter),
                     opt(f.reorder),
                     opt(f.duplicate),
@@ -396,6 +425,17 @@ fn to_csv(opts: &SweepOptions, cells: &[Cell]) -> String {
         out.push('\n');
     }
     out
+}
+
+/// The beacon family's traffic per vehicle per second (zero if none).
+fn beacons(s: &Summary) -> crate::summary::WireRate {
+    s.wire_per_vehicle_s
+        .get("cell")
+        .copied()
+        .unwrap_or(crate::summary::WireRate {
+            messages: 0.0,
+            bytes: 0.0,
+        })
 }
 
 /// `mean / min` of some values, `n/a` if none.
@@ -424,13 +464,21 @@ fn outcomes(list: &[&Cell]) -> String {
 }
 
 fn to_markdown(opts: &SweepOptions, cells: &[Cell]) -> String {
-    let mut groups: BTreeMap<(u64, u64), Vec<&Cell>> = BTreeMap::new();
+    // cells arrive sorted by drop, delay, policy and seed: groups keep it
+    let mut groups: Vec<Vec<&Cell>> = Vec::new();
     for c in cells {
-        groups
-            .entry((c.drop.to_bits(), c.delay.to_bits()))
-            .or_default()
-            .push(c);
+        match groups.last_mut() {
+            Some(g)
+                if g[0].drop.to_bits() == c.drop.to_bits()
+                    && g[0].delay.to_bits() == c.delay.to_bits()
+                    && g[0].policy == c.policy =>
+            {
+                g.push(c);
+            }
+            _ => groups.push(vec![c]),
+        }
     }
+    let policies: Vec<&str> = opts.policies.iter().map(|p| p.name()).collect();
     let f = &opts.faults;
     let fixed: Vec<String> = [
         ("jitter", f.jitter, " ticks"),
@@ -448,21 +496,24 @@ fn to_markdown(opts: &SweepOptions, cells: &[Cell]) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "# Sweep of {}\n\nSeeds {}..{}, policy {:?}, lockstep; every cell a real multi-process run.{fixed} \
+        "# Sweep of {}\n\nSeeds {}..{}, {} {}, lockstep; every cell a real multi-process run.{fixed} \
          Per (drop, delay): violations and episodes summed over seeds, the agreements their mean and \
          minimum, min separation the minimum, the other columns the mean over seeds. *Failed* counts \
          the runs that failed as processes and the *stuck* ones (traffic stood still, or no vehicle \
-         left for a long time).\n",
+         left for a long time). *Decision msgs* are the messages per vehicle per second on the \
+         families that carry decisions (none under least action or FCFS), with their payload bytes; \
+         *beacons* the same for the state beacons.\n",
         opts.scenario.display(),
         opts.seeds.0,
         opts.seeds.1,
-        opts.policy
+        if policies.len() > 1 { "policies side by side:" } else { "policy" },
+        policies.join(", ")
     );
-    out.push_str("| drop | delay (ticks) | runs | failed | stuck | outcomes | violations | min separation (m) | pairwise agreement (mean / min) | episodes | commit agreement (mean / min) | completed | throughput (veh/h) | mean delay (s) | shield ticks |\n");
+    out.push_str("| drop | delay (ticks) | policy | runs | failed | stuck | outcomes | violations | min separation (m) | pairwise agreement (mean / min) | episodes | commit agreement (mean / min) | completed | throughput (veh/h) | mean delay (s) | p95 delay (s) | shield ticks | decision msgs (bytes) /veh·s | beacons (bytes) /veh·s |\n");
     out.push_str(
-        "| ---: | ---: | ---: | ---: | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
+        "| ---: | ---: | --- | ---: | ---: | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
     );
-    for list in groups.values() {
+    for list in &groups {
         let ok: Vec<&Summary> = list.iter().filter_map(|c| c.result.as_ref().ok()).collect();
         let failed = list.iter().filter(|c| c.failed()).count();
         let stuck = list
@@ -493,9 +544,10 @@ fn to_markdown(opts: &SweepOptions, cells: &[Cell]) -> String {
         });
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {} | {} | {} | {} | {:.2} | {} | {} | {} | {}/{} | {:.0} | {:.1} | {:.0} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {:.2} | {} | {} | {} | {}/{} | {:.0} | {:.1} | {:.1} | {:.0} | {:.2} ({:.0}) | {:.2} ({:.0}) |",
             list[0].drop,
             list[0].delay,
+            list[0].policy.name(),
             list.len(),
             failed,
             stuck,
@@ -509,7 +561,12 @@ fn to_markdown(opts: &SweepOptions, cells: &[Cell]) -> String {
             vehicles,
             mean(&|s| s.throughput_veh_h),
             mean(&|s| s.mean_delay_s),
-            shield
+            mean(&|s| s.p95_delay_s),
+            shield,
+            mean(&|s| s.decision_traffic().messages),
+            mean(&|s| s.decision_traffic().bytes),
+            mean(&|s| beacons(s).messages),
+            mean(&|s| beacons(s).bytes),
         );
     }
     out
@@ -544,7 +601,7 @@ mod tests {
             seeds: (1, 1),
             jobs: 1,
             out: PathBuf::from("/tmp/unused"),
-            policy: Policy::LeastAction,
+            policies: vec![Policy::LeastAction],
             faults: FaultOverrides {
                 jitter: Some(5.0),
                 reorder: Some(0.2),
@@ -558,6 +615,7 @@ mod tests {
 
     fn failed_cell(error: &str) -> Cell {
         Cell {
+            policy: Policy::LeastAction,
             drop: 0.3,
             delay: 5.0,
             seed: 1,
@@ -620,7 +678,10 @@ mod tests {
             md.contains("| stuck |") && md.contains("pairwise agreement"),
             "{md}"
         );
-        // drop, delay, runs, failed, stuck, outcomes
-        assert!(md.contains("| 0.3 | 5 | 1 | 1 | 0 | 1 no record |"), "{md}");
+        // drop, delay, policy, runs, failed, stuck, outcomes
+        assert!(
+            md.contains("| 0.3 | 5 | least-action | 1 | 1 | 0 | 1 no record |"),
+            "{md}"
+        );
     }
 }

@@ -1,7 +1,12 @@
 //! A listener on the whole key space for a whole run: it sees only the key
 //! families of DESIGN.md's table, every payload decodes as the message
-//! its family carries, and no driver's private ξ travels. The run uses the test's own router (`--connect`), so
+//! its family carries, and no driver's private ξ travels. Under the
+//! default policy no decision travels at all; under the control policy
+//! (`--policy announce`) the decisions travel on their own family and
+//! nowhere else. The run uses the test's own router (`--connect`), so
 //! the listener is up before the first message and hears nothing else.
+
+#![allow(clippy::unwrap_used)] // in tests a failed unwrap is a failed test
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -25,6 +30,28 @@ fn free_port() -> u16 {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn only_state_travels_on_the_bus() {
+    let families = audit_the_wire(&[], "default").await;
+    assert_eq!(
+        families.keys().copied().collect::<Vec<_>>(),
+        ["cell", "clock", "cmd", "odom"],
+        "{families:?}"
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn announced_decisions_travel_only_on_their_own_family() {
+    let families = audit_the_wire(&["--policy", "announce"], "announce").await;
+    assert_eq!(
+        families.keys().copied().collect::<Vec<_>>(),
+        ["announce", "cell", "clock", "cmd", "odom"],
+        "{families:?}"
+    );
+}
+
+/// Runs the smoke scenario with `flags` on a router of the test's own and
+/// audits everything heard (see the module's documentation); the number
+/// of messages per family.
+async fn audit_the_wire(flags: &[&str], name: &str) -> BTreeMap<&'static str, usize> {
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let mut c = zenoh::Config::default();
     c.insert_json5("mode", "\"router\"").unwrap();
@@ -46,7 +73,8 @@ async fn only_state_travels_on_the_bus() {
         })
         .await
         .unwrap();
-    let dir = std::env::temp_dir().join(format!("etiquette-test-bus-{}", std::process::id()));
+    let dir =
+        std::env::temp_dir().join(format!("etiquette-test-bus-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
@@ -65,16 +93,18 @@ async fn only_state_travels_on_the_bus() {
         ),
     )
     .unwrap();
+    let mut args = vec![
+        "run",
+        scenario.to_str().unwrap(),
+        "--connect",
+        &endpoint,
+        "--insecure",
+        "--out",
+        dir.to_str().unwrap(),
+    ];
+    args.extend_from_slice(flags);
     let child = tokio::process::Command::new(BIN)
-        .args([
-            "run",
-            scenario.to_str().unwrap(),
-            "--connect",
-            &endpoint,
-            "--insecure",
-            "--out",
-            dir.to_str().unwrap(),
-        ])
+        .args(&args)
         .current_dir(&repo)
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
@@ -96,7 +126,7 @@ async fn only_state_travels_on_the_bus() {
     let keys = Keys::new(manifest["prefix"].as_str().unwrap());
     let seen = seen.lock().unwrap().clone();
     assert!(seen.len() > 100, "the listener heard the run");
-    let mut families: BTreeMap<&str, usize> = BTreeMap::new();
+    let mut families: BTreeMap<&'static str, usize> = BTreeMap::new();
     let drivers: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.join("drivers.json")).unwrap()).unwrap();
     let classes: Vec<&str> = drivers["drivers"]
@@ -129,14 +159,15 @@ async fn only_state_travels_on_the_bus() {
             (Family::Odometry(_), Message::Odometry(_)) => "odom",
             (Family::Command(_), Message::Command(_)) => "cmd",
             (Family::Cell(_, _, id), Message::Beacon(b)) if b.id.as_str() == id => "cell",
+            (Family::Announce(point, id), Message::Announce(a))
+                if a.id.as_str() == id && a.point as usize == *point && a.order.contains(&a.id) =>
+            {
+                "announce"
+            }
             _ => panic!("{key} carries {msg:?}"),
         };
         *families.entry(name).or_default() += 1;
     }
-    assert_eq!(
-        families.keys().copied().collect::<Vec<_>>(),
-        ["cell", "clock", "cmd", "odom"],
-        "{families:?}"
-    );
     session.close().await.unwrap();
+    families
 }

@@ -23,6 +23,8 @@ use super::{write_atomically, ReportError};
 /// One row of `sweep.csv`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SweepRow {
+    /// The policy (`least-action` where the file has no `policy` column).
+    pub policy: String,
     /// Beacon drop probability.
     pub drop: f64,
     /// Beacon delay (ticks in lockstep, ms in realtime).
@@ -102,7 +104,7 @@ impl Metric {
 }
 
 /// The metrics: the heat maps, and the columns of the cells' table.
-const METRICS: [Metric; 8] = [
+const METRICS: [Metric; 10] = [
     Metric {
         columns: &["violations"],
         title: Some("separation violations (pair-ticks, summed over seeds)"),
@@ -159,6 +161,20 @@ const METRICS: [Metric; 8] = [
         decimals: 2,
         required: true,
     },
+    Metric {
+        columns: &["p95_delay_s"],
+        title: Some("p95 delay (s, mean over seeds)"),
+        combine: Combine::Mean,
+        decimals: 1,
+        required: false,
+    },
+    Metric {
+        columns: &["decision_msgs_per_veh_s"],
+        title: Some("decision messages per vehicle per second (mean over seeds)"),
+        combine: Combine::Mean,
+        decimals: 2,
+        required: false,
+    },
 ];
 
 fn malformed(path: &Path, line: usize, message: String) -> ReportError {
@@ -187,6 +203,7 @@ pub fn parse_sweep(text: &str, path: &Path) -> Result<Sweep, ReportError> {
     let find = |name: &str| column(name).ok_or_else(|| lacks(name));
     let (c_drop, c_delay, c_seed) = (find("drop")?, find("delay")?, find("seed")?);
     let c_error = column("error");
+    let c_policy = column("policy");
     let mut c_metrics = [None; METRICS.len()];
     for (c, m) in c_metrics.iter_mut().zip(&METRICS) {
         *c = m.columns.iter().find_map(|name| column(name));
@@ -243,6 +260,7 @@ pub fn parse_sweep(text: &str, path: &Path) -> Result<Sweep, ReportError> {
             };
         }
         rows.push(SweepRow {
+            policy: c_policy.map_or_else(|| "least-action".to_owned(), |c| cells[c].clone()),
             drop: number(c_drop)?,
             delay: number(c_delay)?,
             seed,
@@ -274,7 +292,10 @@ struct Cell {
     least: [Option<f64>; METRICS.len()],
 }
 
-fn aggregate(rows: &[SweepRow]) -> BTreeMap<(u64, u64), Cell> {
+/// A sweep's cells by `(drop, delay)`, as bits.
+type Cells = BTreeMap<(u64, u64), Cell>;
+
+fn aggregate(rows: &[SweepRow]) -> Cells {
     let key = |r: &SweepRow| (r.drop.to_bits(), r.delay.to_bits());
     let mut groups: BTreeMap<(u64, u64), Vec<&SweepRow>> = BTreeMap::new();
     for r in rows {
@@ -371,9 +392,25 @@ const CLAIM_HOLDS: &str = "#d9f0d3";
 const EPISODES: usize = 3;
 
 /// The heat map of metric `m` (which has a title).
-fn heat_map(m: usize, cells: &BTreeMap<(u64, u64), Cell>, drops: &[f64], delays: &[f64]) -> String {
+/// With several policies in the sweep, `policy` names the one mapped: in
+/// the map's id (`heat-<metric>-<policy>`) and its title.
+fn heat_map(
+    m: usize,
+    cells: &BTreeMap<(u64, u64), Cell>,
+    drops: &[f64],
+    delays: &[f64],
+    policy: Option<&str>,
+) -> String {
     let metric = &METRICS[m];
-    let (name, title, decimals) = (metric.name(), metric.title.unwrap_or(""), metric.decimals);
+    let (name, decimals) = (metric.name(), metric.decimals);
+    let title = match policy {
+        Some(p) => format!("{}: {p}", metric.title.unwrap_or("")),
+        None => metric.title.unwrap_or("").to_owned(),
+    };
+    let id = match policy {
+        Some(p) => format!("{name}-{p}"),
+        None => name.to_owned(),
+    };
     let (cw, ch, left, top) = (74.0, 34.0, 92.0, 48.0);
     let w = (left + cw * delays.len() as f64 + 20.0).max(330.0);
     let h = top + ch * drops.len() as f64 + 62.0;
@@ -381,8 +418,9 @@ fn heat_map(m: usize, cells: &BTreeMap<(u64, u64), Cell>, drops: &[f64], delays:
     let lo = vals.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = vals.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let mut s = format!(
-        r#"<svg id="heat-{name}" class="chart heatmap" viewBox="0 0 {w} {h}" width="{w}" height="{h}" role="img"><text x="8" y="18" class="label">{}</text>"#,
-        esc(title)
+        r#"<svg id="heat-{}" class="chart heatmap" viewBox="0 0 {w} {h}" width="{w}" height="{h}" role="img"><text x="8" y="18" class="label">{}</text>"#,
+        esc(&id),
+        esc(&title)
     );
     for (j, &delay) in delays.iter().enumerate() {
         let _ = write!(
@@ -511,7 +549,22 @@ fn heat_map(m: usize, cells: &BTreeMap<(u64, u64), Cell>, drops: &[f64], delays:
 pub fn render_sweep(sweep: &Sweep, dir: &Path) -> String {
     let rows = &sweep.rows;
     let shown: Vec<usize> = (0..METRICS.len()).filter(|&m| sweep.columns[m]).collect();
-    let cells = aggregate(rows);
+    // the policies in the file's order, each with its own cells
+    let mut policies: Vec<&str> = Vec::new();
+    for r in rows {
+        if !policies.contains(&r.policy.as_str()) {
+            policies.push(&r.policy);
+        }
+    }
+    let by_policy: Vec<(&str, Cells)> = policies
+        .iter()
+        .map(|&p| {
+            let mine: Vec<SweepRow> = rows.iter().filter(|r| r.policy == p).cloned().collect();
+            (p, aggregate(&mine))
+        })
+        .collect();
+    let several = by_policy.len() > 1;
+    let n_cells: usize = by_policy.iter().map(|(_, c)| c.len()).sum();
     let drops = distinct(rows.iter().map(|r| r.drop));
     let delays = distinct(rows.iter().map(|r| r.delay));
     let seeds = distinct(rows.iter().map(|r| r.seed as f64));
@@ -519,21 +572,32 @@ pub fn render_sweep(sweep: &Sweep, dir: &Path) -> String {
         r#"<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>etiquette sweep: {d}</title>
 {trap}<style>{style}</style></head><body><div id="report-error" hidden></div><main>
-<h1>Fault sweep</h1><p class="caption">{d}: {n} runs, {c} cells ({nd} drop × {nl} delay), {ns} seeds. Each cell combines its seeds; hover a cell for the count.</p>
+<h1>Fault sweep</h1><p class="caption">{d}: {n} runs, {c} cells ({nd} drop × {nl} delay{pol}), {ns} seeds. Each cell combines its seeds; hover a cell for the count.</p>
 <section id="heatmaps"><h2>Heat maps</h2><div class="heatmaps">"#,
         d = esc(&dir.display().to_string()),
         trap = super::ERROR_TRAP,
         style = super::STYLE,
         n = rows.len(),
-        c = cells.len(),
+        c = n_cells,
+        pol = if several {
+            format!(
+                " × {} policies: {}",
+                policies.len(),
+                esc(&policies.join(", "))
+            )
+        } else {
+            String::new()
+        },
         nd = drops.len(),
         nl = delays.len(),
         ns = seeds.len(),
     );
     for &m in shown.iter().filter(|&&m| METRICS[m].title.is_some()) {
-        h.push_str(&heat_map(m, &cells, &drops, &delays));
+        for (p, cells) in &by_policy {
+            h.push_str(&heat_map(m, cells, &drops, &delays, several.then_some(*p)));
+        }
     }
-    h.push_str(r#"</div></section><section id="cells"><h2>Cells</h2><table id="sweep-table"><thead><tr><th>drop</th><th>delay</th><th>seeds</th><th>failed runs</th>"#);
+    h.push_str(r#"</div></section><section id="cells"><h2>Cells</h2><table id="sweep-table"><thead><tr><th>drop</th><th>delay</th><th>policy</th><th>seeds</th><th>failed runs</th>"#);
     for &m in &shown {
         let both = if METRICS[m].combine == Combine::MeanAndMin {
             " (mean / min)"
@@ -545,23 +609,27 @@ pub fn render_sweep(sweep: &Sweep, dir: &Path) -> String {
     h.push_str("</tr></thead><tbody>");
     for &drop in &drops {
         for &delay in &delays {
-            let Some(cell) = cells.get(&(drop.to_bits(), delay.to_bits())) else {
-                continue;
-            };
-            let _ = write!(
-                h,
-                r#"<tr><td class="num">{drop}</td><td class="num">{delay}</td><td class="num">{}</td><td class="num">{}</td>"#,
-                cell.seeds, cell.failed
-            );
-            for &m in &shown {
-                let d = METRICS[m].decimals;
-                let mut text = cell.values[m].map_or("n/a".into(), |v| format!("{v:.d$}"));
-                if let Some(l) = cell.least[m] {
-                    let _ = write!(text, " / {l:.d$}");
+            for (p, cells) in &by_policy {
+                let Some(cell) = cells.get(&(drop.to_bits(), delay.to_bits())) else {
+                    continue;
+                };
+                let _ = write!(
+                    h,
+                    r#"<tr><td class="num">{drop}</td><td class="num">{delay}</td><td>{}</td><td class="num">{}</td><td class="num">{}</td>"#,
+                    esc(p),
+                    cell.seeds,
+                    cell.failed
+                );
+                for &m in &shown {
+                    let d = METRICS[m].decimals;
+                    let mut text = cell.values[m].map_or("n/a".into(), |v| format!("{v:.d$}"));
+                    if let Some(l) = cell.least[m] {
+                        let _ = write!(text, " / {l:.d$}");
+                    }
+                    let _ = write!(h, r#"<td class="num">{text}</td>"#);
                 }
-                let _ = write!(h, r#"<td class="num">{text}</td>"#);
+                h.push_str("</tr>");
             }
-            h.push_str("</tr>");
         }
     }
     h.push_str("</tbody></table></section><footer>self-contained: this page loads nothing from anywhere.</footer></main></body></html>\n");
@@ -592,11 +660,11 @@ mod tests {
         0.3,5,1,2,,500,20.0,0.5,x\n";
 
     /// A sweep with the per-tick agreement.
-    const NEW: &str = "drop,delay,seed,violations,commit_agreement,pairwise_agreement,group_agreement,disagreement_episodes,throughput_veh_h,mean_delay_s,min_separation_m\n\
-        0,0,1,0,1.0,1.0,1.0,0,540,10.0,2.0\n\
-        0,0,2,0,1.0,1.0,1.0,0,560,12.0,1.5\n\
-        0.3,5,1,0,1.0,0.99,0.95,3,500,20.0,1.9\n\
-        0.3,5,2,0,1.0,0.97,0.93,5,480,22.0,1.8\n";
+    const NEW: &str = "drop,delay,seed,violations,commit_agreement,pairwise_agreement,group_agreement,disagreement_episodes,throughput_veh_h,mean_delay_s,p95_delay_s,min_separation_m,decision_msgs_per_veh_s\n\
+        0,0,1,0,1.0,1.0,1.0,0,540,10.0,20.0,2.0,0\n\
+        0,0,2,0,1.0,1.0,1.0,0,560,12.0,22.0,1.5,0\n\
+        0.3,5,1,0,1.0,0.99,0.95,3,500,20.0,40.0,1.9,0\n\
+        0.3,5,2,0,1.0,0.97,0.93,5,480,22.0,44.0,1.8,0\n";
 
     /// The index of the metric named `name`.
     fn at(name: &str) -> usize {

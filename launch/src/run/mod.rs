@@ -113,7 +113,7 @@ pub async fn run(
     }
     let policy_tag = match opts.policy {
         Policy::LeastAction => String::new(),
-        Policy::Fcfs => "-fcfs".into(),
+        other => format!("-{}", other.name()),
     };
     let run_dir = opts.out.clone().unwrap_or_else(|| {
         PathBuf::from("runs").join(format!("{}-{seed}{policy_tag}", scenario.name))
@@ -208,10 +208,11 @@ pub async fn run(
             &ids,
             observer.clone(),
             0,
+            opts.policy,
         )?),
         Security::Given(dir) => {
             let s = RunSecurity::load(dir).map_err(|e| format!("--credentials: {e}"))?;
-            s.check(&keys, &ids)
+            s.check(&keys, &ids, opts.policy)
                 .map_err(|e| format!("--credentials: {e}"))?;
             Some(s)
         }
