@@ -21,7 +21,7 @@ use etiquette_common::wire::{self, Announce, Message};
 use etiquette_common::VehicleId;
 use serde_json::{json, Value};
 
-use crate::channel::Channel;
+use etiquette_common::channel::Channel;
 
 /// An announcement stamped more than this many ticks after the agent's
 /// own tick is rejected (as a beacon is).

@@ -61,6 +61,7 @@ use announcements::Announcements;
 use etiquette_common::consensus::{decide_at, Decision, Observed, Policy, COMMIT_WITHIN_S};
 use etiquette_common::keys::{cell_of, cells_within, Keys};
 use etiquette_common::planner::{self, Approach, PlanKind};
+use etiquette_common::reservation::PROMISE_ACCEL_MPS2;
 use etiquette_common::run::{ClockMode, Manifest, RouteZone, RunRoad, PARK_ROOM_M};
 use etiquette_common::shield;
 use etiquette_common::solver::Method;
@@ -75,8 +76,8 @@ use zenoh::qos::CongestionControl;
 use zenoh::Session;
 
 pub mod announcements;
-pub mod channel;
 pub mod guard;
+pub mod reserve;
 pub mod sense;
 pub mod usage;
 
@@ -330,6 +331,35 @@ pub async fn run(
             );
         }
     }
+    // Under `--policy reservation`, its reservations and the managers'
+    // replies to it.
+    let reserver = (m.policy == Policy::Reservation).then(|| {
+        Arc::new(Mutex::new(reserve::Reserver::new(
+            me.clone(),
+            m,
+            &road,
+            route,
+        )))
+    });
+    let mut _reply_subs = Vec::new();
+    if let Some(rs) = &reserver {
+        let js = rs.lock().map(|rs| rs.junctions()).unwrap_or_default();
+        for j in js {
+            let rs = Arc::clone(rs);
+            _reply_subs.push(
+                session
+                    .declare_subscriber(keys.reply(j, &me))
+                    .callback(move |sample| {
+                        if let Ok(mut rs) = rs.lock() {
+                            let bytes = sample.payload().to_bytes();
+                            rs.receive(sample.key_expr().as_str(), &bytes, Instant::now());
+                        }
+                    })
+                    .await
+                    .map_err(bus)?,
+            );
+        }
+    }
     // 3. The audit files, before the token: an agent that cannot keep
     // its audit never takes the road (it exits, and its vehicle enters
     // lost).
@@ -417,6 +447,17 @@ pub async fn run(
                 .map_err(|_| AgentError::Bus("announcements poisoned".into()))?;
             an.deliver(k, Instant::now());
             for mut f in an.take_faults() {
+                f["k"] = json!(k);
+                f["t"] = json!(t);
+                writeln!(faults_out, "{f}")?;
+            }
+        }
+        if let Some(rs) = &reserver {
+            let mut rs = rs
+                .lock()
+                .map_err(|_| AgentError::Bus("reservations poisoned".into()))?;
+            rs.deliver(k, Instant::now());
+            for mut f in rs.take_log() {
                 f["k"] = json!(k);
                 f["t"] = json!(t);
                 writeln!(faults_out, "{f}")?;
@@ -511,7 +552,20 @@ pub async fn run(
                 Method::Dp,
             )
         };
-        let decisions: Vec<(RouteZone, Decision)> = if have_self {
+        // under `--policy reservation`: the standing with the managers,
+        // from its own published state, and the request to send
+        let (standing, request) = match (&reserver, own_last.as_ref().filter(|b| b.k + 1 == k)) {
+            (Some(rs), Some(own)) => {
+                let mut rs = rs
+                    .lock()
+                    .map_err(|_| AgentError::Bus("reservations poisoned".into()))?;
+                let lead = odom.lead.map(|l| l.gap_m);
+                rs.step(k, t0, own.s, own.v, &p, sensing.horizon_m, lead)
+            }
+            _ => (reserve::Standing::default(), None),
+        };
+        // (no agent orders anything under reservation: the managers do)
+        let decisions: Vec<(RouteZone, Decision)> = if have_self && reserver.is_none() {
             chain
                 .iter()
                 .filter_map(|z| decide(z, false).map(|d| (*z, d)))
@@ -525,32 +579,44 @@ pub async fn run(
         // before t_req_j: the head entered no earlier than t_req_j − (from
         // the head's entry to zone j's line)/v_max. For a zone chained to
         // the head (one line for both) that is t_req_j itself.
-        let head = chain.first().and_then(|h| {
-            let (hz, hd) = decisions.first().filter(|(z, _)| z.zone == h.zone)?;
-            let own = own_last.as_ref()?;
-            let need = decisions
-                .iter()
-                .map(|(z, d)| d.t_req - (z.member.line - hz.member.entry).max(0.0) / p.v_max_mps)
-                .fold(hd.t_req, f64::max);
-            let zone_p = Params {
-                zone_half_m: road.points[hz.zone].half_m,
-                ..p
-            };
-            let ap = Approach {
-                entry_m: hz.member.entry - own.s,
-                speed_mps: own.v.clamp(0.0, p.v_max_mps),
-            };
-            let plan = if need <= hd.plan.t_in + 1e-9 {
-                hd.plan
-            } else {
-                planner::plan(&ap, need, None, &zone_p)?
-            };
-            let delayed = plan.t_in > planner::free_entry(&ap, &zone_p).t_in + 0.05;
-            // a later zone of the chain holds the vehicle back further than
-            // the head's own order does
-            let held_by_chain = need > hd.t_req.max(hd.plan.t_in) + 1e-6;
-            Some((plan, need, delayed, held_by_chain))
-        });
+        let granted_head = match (&reserver, chain.first(), &own_last) {
+            (Some(rs), Some(h), Some(own)) => rs.lock().ok().and_then(|rs| {
+                reserve::granted_plan(&standing, &rs.passages, h, own, t0, &road, &p)
+            }),
+            _ => None,
+        };
+        let head = if reserver.is_some() {
+            granted_head
+        } else {
+            chain.first().and_then(|h| {
+                let (hz, hd) = decisions.first().filter(|(z, _)| z.zone == h.zone)?;
+                let own = own_last.as_ref()?;
+                let need = decisions
+                    .iter()
+                    .map(|(z, d)| {
+                        d.t_req - (z.member.line - hz.member.entry).max(0.0) / p.v_max_mps
+                    })
+                    .fold(hd.t_req, f64::max);
+                let zone_p = Params {
+                    zone_half_m: road.points[hz.zone].half_m,
+                    ..p
+                };
+                let ap = Approach {
+                    entry_m: hz.member.entry - own.s,
+                    speed_mps: own.v.clamp(0.0, p.v_max_mps),
+                };
+                let plan = if need <= hd.plan.t_in + 1e-9 {
+                    hd.plan
+                } else {
+                    planner::plan(&ap, need, None, &zone_p)?
+                };
+                let delayed = plan.t_in > planner::free_entry(&ap, &zone_p).t_in + 0.05;
+                // a later zone of the chain holds the vehicle back further than
+                // the head's own order does
+                let held_by_chain = need > hd.t_req.max(hd.plan.t_in) + 1e-6;
+                Some((plan, need, delayed, held_by_chain))
+            })
+        };
         let orders: Vec<(usize, Vec<VehicleId>)> = decisions
             .iter()
             .map(|(z, d)| (z.zone, d.order.clone()))
@@ -720,13 +786,28 @@ pub async fn run(
         let to_mark = to_bind && odom.v < CRAWL_MPS;
         // under `--policy announce`: where the others have not said the
         // order this agent holds, it keeps its chance to stop
-        let unagreed = match &announced {
-            Some(an) => an
+        // (under `--policy reservation`, where it holds no grant)
+        let unagreed = match (&announced, &reserver) {
+            (Some(an), _) => an
                 .lock()
                 .map_err(|_| AgentError::Bus("announcements poisoned".into()))?
                 .unagreed(&me, k, chain, &decisions, &snapshot, &road),
-            None => BTreeMap::new(),
+            (None, Some(rs)) => rs
+                .lock()
+                .map_err(|_| AgentError::Bus("reservations poisoned".into()))?
+                .withheld(&standing, chain),
+            (None, None) => BTreeMap::new(),
         };
+        // a granted vehicle past its line keeps its promise: at least the
+        // promised acceleration until it crosses at v_c
+        if let Some(rs) = &reserver {
+            let keeping = rs
+                .lock()
+                .is_ok_and(|rs| rs.keeping_promise(&standing, odom.s));
+            if keeping && odom.v < p.v_cross_mps {
+                u = u.max(PROMISE_ACCEL_MPS2);
+            }
+        }
         let shielded = guard.apply(
             k, &odom, u, ahead, &known, blind, &binding, to_mark, &unagreed,
         );
@@ -787,6 +868,12 @@ pub async fn run(
                 publish(&session, &keys, &mut sent, key, &Message::Announce(said)).await?;
             }
         }
+        // the request (`--policy reservation` only), before the beacon: it
+        // reaches the manager before the clock of the next tick
+        if let Some(req) = request {
+            let key = keys.request(req.junction as usize, &me);
+            publish(&session, &keys, &mut sent, key, &Message::Request(req)).await?;
+        }
         let (cx, cy) = cell_of(pose.position.x, pose.position.y, sensing.cell_m);
         let key = keys.beacon(cx, cy, &me);
         publish(
@@ -829,6 +916,14 @@ pub async fn run(
         .lock()
         .map(|sn| (sn.rejected.clone(), sn.received))
         .unwrap_or_default();
+    let reservations = reserver.as_ref().and_then(|rs| {
+        rs.lock().ok().map(|rs| {
+            let t = rs.tally;
+            json!({"requests": t.requests, "grants": t.grants, "rejections": t.rejections,
+                   "missed": t.missed, "timeouts": t.timeouts,
+                   "received": rs.received, "rejected": rs.rejected})
+        })
+    });
     let announcements = announced.as_ref().and_then(|an| {
         an.lock()
             .ok()
@@ -846,6 +941,7 @@ pub async fn run(
             "sent": sent.iter().map(|(f, (n, b))| ((*f).to_owned(), json!({"messages": n, "bytes": b})))
                 .collect::<serde_json::Map<String, serde_json::Value>>(),
             "announcements": announcements,
+            "reservations": reservations,
         })
         .to_string(),
     )?;

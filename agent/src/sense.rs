@@ -27,7 +27,7 @@ use etiquette_common::turns::STILL_M;
 use etiquette_common::wire::{self, Beacon, Message};
 use etiquette_common::{Params, VehicleId};
 
-use crate::channel::Channel;
+use etiquette_common::channel::Channel;
 use serde_json::{json, Value};
 
 /// How many delivered beacons are kept per vehicle.

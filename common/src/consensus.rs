@@ -68,6 +68,11 @@ pub enum Policy {
     /// order there places the two of them as its own does. The order it
     /// computes is least action's.
     Announce,
+    /// The control group that hands decisions to infrastructure: an
+    /// intersection manager per junction grants reservations first come,
+    /// first served, as in AIM ([`crate::reservation`]). No vehicle orders
+    /// anything itself.
+    Reservation,
 }
 
 impl Policy {
@@ -77,12 +82,13 @@ impl Policy {
             Self::LeastAction => "least-action",
             Self::Fcfs => "fcfs",
             Self::Announce => "announce",
+            Self::Reservation => "reservation",
         }
     }
 
     /// Whether any decision crosses the wire under this policy.
     pub fn communicates(self) -> bool {
-        matches!(self, Self::Announce)
+        matches!(self, Self::Announce | Self::Reservation)
     }
 }
 
@@ -445,7 +451,9 @@ pub fn decide_at(
     let n_overdue = late.len();
     prefix.extend(late);
     let (best, second) = match policy {
-        Policy::LeastAction | Policy::Announce => {
+        // (under reservation no agent decides an order; asked, it computes
+        // least action's, for the record)
+        Policy::LeastAction | Policy::Announce | Policy::Reservation => {
             let (best, second) = if runner_up_wanted {
                 pb.solve_best_two(method, &prefix)
             } else {

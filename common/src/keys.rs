@@ -12,6 +12,10 @@
 //! | `<root>/<run>/cell/<cx>/<cy>/<id>` | agent → agents watching the cell | [`crate::wire::Beacon`] |
 //! | liveliness `<root>/<run>/alive/<id>` | agent | up / gone |
 //! | `<root>/<run>/announce/<point>/<id>` | agent → agents with `point` on their route; only under `--policy announce` | [`crate::wire::Announce`] |
+//! | `<root>/<run>/reserve/<j>/request/<id>` | agent → junction `j`'s manager; only under `--policy reservation` | [`crate::wire::Request`] |
+//! | `<root>/<run>/reserve/<j>/reply/<id>` | manager `j` → agent `id` | [`crate::wire::Reply`] |
+//! | `<root>/<run>/reserve/<j>/ready` | manager `j` → world: tick handled | [`crate::wire::Tick`] |
+//! | liveliness `<root>/<run>/reserve/<j>/alive` | manager `j` | up / gone |
 //! | `<root>/<run>/record/<shard>/<file>` | launcher of shard `shard` → shard 0's | one file of its agents' record, as written |
 //! | `<root>/<run>/part/<shard>` | launcher of shard `shard` → shard 0's | `{"files": n}`: its record is complete |
 //! | `<root>/<run>/over` | launcher of shard 0 → the other shards' | empty: the world has ended |
@@ -42,6 +46,14 @@ pub enum Family {
     Over,
     /// `announce/<point>/<id>`
     Announce(usize, String),
+    /// `reserve/<j>/request/<id>`
+    Request(usize, String),
+    /// `reserve/<j>/reply/<id>`
+    Reply(usize, String),
+    /// `reserve/<j>/ready`
+    Ready(usize),
+    /// `reserve/<j>/alive`
+    ManagerAlive(usize),
 }
 
 impl Family {
@@ -57,6 +69,10 @@ impl Family {
             Self::Part(_) => "part",
             Self::Over => "over",
             Self::Announce(..) => "announce",
+            Self::Request(..) => "request",
+            Self::Reply(..) => "reply",
+            Self::Ready(_) => "ready",
+            Self::ManagerAlive(_) => "manager_alive",
         }
     }
 }
@@ -151,6 +167,56 @@ impl Keys {
         format!("{}/announce/**", self.base)
     }
 
+    /// A vehicle's request to junction `j`'s manager.
+    pub fn request(&self, j: usize, id: &VehicleId) -> String {
+        format!("{}/reserve/{j}/request/{id}", self.base)
+    }
+
+    /// Every request to junction `j`'s manager.
+    pub fn requests_to(&self, j: usize) -> String {
+        format!("{}/reserve/{j}/request/*", self.base)
+    }
+
+    /// A vehicle's requests to any manager (what an access list lets it put).
+    pub fn request_any(&self, id: &VehicleId) -> String {
+        format!("{}/reserve/*/request/{id}", self.base)
+    }
+
+    /// Manager `j`'s reply to a vehicle.
+    pub fn reply(&self, j: usize, id: &VehicleId) -> String {
+        format!("{}/reserve/{j}/reply/{id}", self.base)
+    }
+
+    /// Every manager's replies to a vehicle.
+    pub fn replies_for(&self, id: &VehicleId) -> String {
+        format!("{}/reserve/*/reply/{id}", self.base)
+    }
+
+    /// Every reply of manager `j` (what an access list lets it put).
+    pub fn replies_of(&self, j: usize) -> String {
+        format!("{}/reserve/{j}/reply/*", self.base)
+    }
+
+    /// Manager `j`'s word that it has handled a tick.
+    pub fn ready(&self, j: usize) -> String {
+        format!("{}/reserve/{j}/ready", self.base)
+    }
+
+    /// Every manager's word.
+    pub fn ready_all(&self) -> String {
+        format!("{}/reserve/*/ready", self.base)
+    }
+
+    /// Manager `j`'s liveliness token.
+    pub fn manager_alive(&self, j: usize) -> String {
+        format!("{}/reserve/{j}/alive", self.base)
+    }
+
+    /// Every manager's liveliness token.
+    pub fn manager_alive_all(&self) -> String {
+        format!("{}/reserve/*/alive", self.base)
+    }
+
     /// A vehicle's liveliness token.
     pub fn alive(&self, id: &VehicleId) -> String {
         format!("{}/alive/{id}", self.base)
@@ -205,6 +271,14 @@ impl Keys {
             ["announce", point, id] if id_ok(id) => {
                 Some(Family::Announce(point.parse().ok()?, (*id).to_owned()))
             }
+            ["reserve", j, "request", id] if id_ok(id) => {
+                Some(Family::Request(j.parse().ok()?, (*id).to_owned()))
+            }
+            ["reserve", j, "reply", id] if id_ok(id) => {
+                Some(Family::Reply(j.parse().ok()?, (*id).to_owned()))
+            }
+            ["reserve", j, "ready"] => Some(Family::Ready(j.parse().ok()?)),
+            ["reserve", j, "alive"] => Some(Family::ManagerAlive(j.parse().ok()?)),
             ["cell", cx, cy, id] if id_ok(id) => Some(Family::Cell(
                 cx.parse().ok()?,
                 cy.parse().ok()?,
@@ -284,6 +358,16 @@ mod tests {
             Some(Family::Announce(4, "v0001".into()))
         );
         assert_eq!(k.family("etiquette/v1/t1/announce/x/v0001"), None);
+        assert_eq!(
+            k.family(&k.request(2, &id)),
+            Some(Family::Request(2, "v0001".into()))
+        );
+        assert_eq!(
+            k.family(&k.reply(2, &id)),
+            Some(Family::Reply(2, "v0001".into()))
+        );
+        assert_eq!(k.family(&k.ready(3)), Some(Family::Ready(3)));
+        assert_eq!(k.family(&k.manager_alive(3)), Some(Family::ManagerAlive(3)));
         assert_eq!(k.family("etiquette/v1/t1/order/v0001"), None);
         assert_eq!(k.family("etiquette/v1/t2/clock"), None);
         assert!(

@@ -22,6 +22,8 @@
 //!   stop line: what resolves a standoff the shield cannot prove.
 //! - [`separation`]: vehicle footprints and the ε-separation check.
 //! - [`faults`]: the fault model of the beacon channel, seeded per link.
+//! - [`channel`]: one receiving end of that model: a message's fate and
+//!   its delivery when due.
 //! - [`dynamics`]: the double integrator and its exact per-tick step.
 //! - [`trajectory`]: piecewise-cubic motion plans.
 //! - [`planner`]: the traversal policy: one vehicle's plan for a required
@@ -34,11 +36,14 @@
 //!   snapshot (coupled group, committed prefix, order).
 //! - [`announce`]: the control group's rule, when decisions are said out
 //!   loud (`--policy announce`).
+//! - [`reservation`]: the control group with an intersection manager per
+//!   junction, after AIM (`--policy reservation`).
 //! - [`snapshot`]: the `etiquette solve` input format and its validation.
 //! - [`scenario`]: the scenario format (network, flows, sensing, params),
 //!   its validation, and the seeded demand draw.
 
 pub mod announce;
+pub mod channel;
 pub mod consensus;
 pub mod dynamics;
 pub mod faults;
@@ -47,6 +52,7 @@ pub mod keys;
 pub mod network;
 pub mod params;
 pub mod planner;
+pub mod reservation;
 pub mod road;
 pub mod run;
 pub mod scenario;

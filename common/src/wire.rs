@@ -7,9 +7,10 @@
 //! version or kind, and non-finite numbers are typed errors.
 //!
 //! Under the default policies no message carries an order, a slot, a plan
-//! or an intention: agents share only their state. Only the control group
-//! (`--policy announce`) says its decisions, in [`Announce`], on a key
-//! family of its own.
+//! or an intention: agents share only their state. Only the control groups
+//! say their decisions, each on key families of its own: `--policy
+//! announce` in [`Announce`], `--policy reservation` in [`Request`] and
+//! [`Reply`] (and its managers' [`Tick`] on `reserve/<j>/ready`).
 
 use std::fmt;
 
@@ -117,6 +118,41 @@ pub struct Announce {
     pub order: Vec<VehicleId>,
 }
 
+/// A vehicle's request for a reservation of its passage through a
+/// junction (`--policy reservation`), on `reserve/<j>/request/<id>`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Request {
+    /// Who asks.
+    pub id: VehicleId,
+    /// The tick it asked at.
+    pub k: u64,
+    /// The junction.
+    pub junction: u32,
+    /// When (s) it would reach its stop line there.
+    pub arrive_s: f64,
+    /// At what speed (m/s).
+    pub speed_mps: f64,
+}
+
+/// A manager's answer to a [`Request`], on `reserve/<j>/reply/<id>`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Reply {
+    /// To whom.
+    pub id: VehicleId,
+    /// The tick the manager handled the request at.
+    pub k: u64,
+    /// The junction.
+    pub junction: u32,
+    /// The request's tick.
+    pub request_k: u64,
+    /// Granted (booked as asked) or rejected.
+    pub granted: bool,
+    /// The request's arrival time (s), as booked.
+    pub arrive_s: f64,
+    /// The request's speed (m/s), as booked.
+    pub speed_mps: f64,
+}
+
 /// Any message of a run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Message {
@@ -130,6 +166,10 @@ pub enum Message {
     Beacon(Beacon),
     /// See [`Announce`].
     Announce(Announce),
+    /// See [`Request`].
+    Request(Request),
+    /// See [`Reply`].
+    Reply(Reply),
 }
 
 impl Message {
@@ -140,6 +180,8 @@ impl Message {
             Self::Command(_) => 3,
             Self::Beacon(_) => 4,
             Self::Announce(_) => 5,
+            Self::Request(_) => 6,
+            Self::Reply(_) => 7,
         }
     }
 
@@ -156,6 +198,8 @@ impl Message {
                 .iter()
                 .all(|x| x.is_finite()),
             Self::Announce(_) => true,
+            Self::Request(m) => m.arrive_s.is_finite() && m.speed_mps.is_finite(),
+            Self::Reply(m) => m.arrive_s.is_finite() && m.speed_mps.is_finite(),
         }
     }
 }
@@ -228,6 +272,8 @@ pub fn encode(m: &Message) -> Vec<u8> {
         Message::Command(x) => bincode::serde::encode_to_vec(x, config()),
         Message::Beacon(x) => bincode::serde::encode_to_vec(x, config()),
         Message::Announce(x) => bincode::serde::encode_to_vec(x, config()),
+        Message::Request(x) => bincode::serde::encode_to_vec(x, config()),
+        Message::Reply(x) => bincode::serde::encode_to_vec(x, config()),
     };
     // Encoding plain structs into a Vec cannot fail; an empty body would be
     // rejected by every decoder anyway.
@@ -258,6 +304,8 @@ pub fn decode(bytes: &[u8]) -> Result<Message, WireError> {
         3 => Message::Command(body(rest)?),
         4 => Message::Beacon(body(rest)?),
         5 => Message::Announce(body(rest)?),
+        6 => Message::Request(body(rest)?),
+        7 => Message::Reply(body(rest)?),
         k => return Err(WireError::Kind(*k)),
     };
     if !m.all_finite() {
@@ -302,6 +350,22 @@ mod tests {
                 k: 9,
                 point: 3,
                 order: vec!["v0002".into(), "v0001".into()],
+            }),
+            Message::Request(Request {
+                id: "v0002".into(),
+                k: 9,
+                junction: 1,
+                arrive_s: 3.25,
+                speed_mps: 4.5,
+            }),
+            Message::Reply(Reply {
+                id: "v0002".into(),
+                k: 10,
+                junction: 1,
+                request_k: 9,
+                granted: true,
+                arrive_s: 3.25,
+                speed_mps: 4.5,
             }),
         ]
     }

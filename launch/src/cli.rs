@@ -236,6 +236,16 @@ enum Command {
         #[arg(long, default_value_t = 10.0, value_parser = parse_timeout)]
         agent_timeout_s: f64,
     },
+    /// (internal) A junction's reservation manager (`--policy reservation`).
+    #[command(hide = true)]
+    Manager {
+        #[arg(long)]
+        run_dir: PathBuf,
+        #[arg(long, required = true)]
+        connect: Vec<String>,
+        #[arg(long)]
+        junction: usize,
+    },
     /// (internal) One vehicle's agent process.
     #[command(hide = true)]
     Agent {
@@ -501,6 +511,9 @@ enum PolicyArg {
     /// Control group: least action, every decision announced; a vehicle
     /// commits only when the coupled vehicles' announcements agree.
     Announce,
+    /// Control group: an intersection manager per junction grants
+    /// reservations first come, first served (AIM).
+    Reservation,
 }
 
 impl From<PolicyArg> for Policy {
@@ -509,6 +522,7 @@ impl From<PolicyArg> for Policy {
             PolicyArg::LeastAction => Self::LeastAction,
             PolicyArg::Fcfs => Self::Fcfs,
             PolicyArg::Announce => Self::Announce,
+            PolicyArg::Reservation => Self::Reservation,
         }
     }
 }
@@ -851,6 +865,39 @@ pub fn main_entry() -> ExitCode {
             });
             match result {
                 Ok(_) => ExitCode::SUCCESS,
+                Err(e) => fail(e),
+            }
+        }
+        Command::Manager {
+            run_dir,
+            connect,
+            junction,
+        } => {
+            init_tracing();
+            let manifest = match read_manifest(&run_dir) {
+                Ok(m) => m,
+                Err(e) => return fail(e),
+            };
+            let rt = match runtime(1) {
+                Ok(rt) => rt,
+                Err(e) => return fail(e),
+            };
+            let result = rt.block_on(async move {
+                let credential = Credential::from_env()?;
+                let session = bus::open_client(connect, credential.as_ref()).await?;
+                let cfg = etiquette_world::ManagerConfig {
+                    manifest,
+                    junction,
+                    run_dir,
+                };
+                let r = etiquette_world::run_manager(cfg, session.clone(), interrupted())
+                    .await
+                    .map_err(|e| e.to_string());
+                let _ = session.close().await;
+                r
+            });
+            match result {
+                Ok(()) => ExitCode::SUCCESS,
                 Err(e) => fail(e),
             }
         }

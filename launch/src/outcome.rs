@@ -186,6 +186,7 @@ fn reason(s: &Summary) -> String {
                 "{} never left",
                 s.vehicles.saturating_sub(s.completed)
             ));
+            why.extend(managers_lost(s));
             format!(" ({})", why.join("; "))
         }
         Outcome::Saturated => format!(
@@ -212,16 +213,45 @@ fn reason(s: &Summary) -> String {
                 s.blocked.len()
             )
         }
-        Outcome::Ok | Outcome::Unsafe | Outcome::Disagreed => String::new(),
+        Outcome::Ok | Outcome::Unsafe | Outcome::Disagreed => {
+            let lost = managers_lost(s);
+            if lost.is_empty() {
+                String::new()
+            } else {
+                format!(" ({})", lost.join("; "))
+            }
+        }
     }
+}
+
+/// Under `--policy reservation`: each junction whose manager was lost,
+/// and why its vehicles then waited (none passes its line without a grant).
+fn managers_lost(s: &Summary) -> Vec<String> {
+    s.extra
+        .get("managers_lost")
+        .and_then(serde_json::Value::as_array)
+        .into_iter()
+        .flatten()
+        .filter_map(serde_json::Value::as_u64)
+        .map(|j| {
+            format!("the reservation manager of junction {j} was lost: its vehicles had no grant to pass their lines")
+        })
+        .collect()
 }
 
 /// The verdict's first words: the outcome's, except that a safe and live
 /// run of several vehicles in which no two agents ever held orders naming
 /// each other (every beacon too late for the consensus, say) agreed on
 /// nothing, so it does not read as agreed.
-fn headline(outcome: Outcome, pairwise: Option<f64>, vehicles: usize) -> &'static str {
+fn headline(
+    outcome: Outcome,
+    pairwise: Option<f64>,
+    vehicles: usize,
+    policy: &str,
+) -> &'static str {
     match outcome {
+        // no agent orders anything: the managers do
+        Outcome::Ok if policy == "reservation" => "SAFE, every crossing granted by its manager",
         Outcome::Ok if pairwise.is_none() && vehicles > 1 => {
             "SAFE, agreement NOT MEASURED (no two agents' orders named each other)"
         }
@@ -232,9 +262,14 @@ fn headline(outcome: Outcome, pairwise: Option<f64>, vehicles: usize) -> &'stati
 /// The verdict line `etiquette run` prints: the outcome's words, why, and
 /// the key figures.
 pub fn verdict(s: &Summary) -> String {
-    let headline = headline(s.outcome, s.pairwise_agreement, s.vehicles);
+    let policy = s.policy.as_str().unwrap_or("");
+    let headline = headline(s.outcome, s.pairwise_agreement, s.vehicles, policy);
+    let policy_note = match policy {
+        "least-action" | "" => String::new(),
+        p => format!(", policy {p}{}", grants(s)),
+    };
     format!(
-        "{}{}: {} vehicles, {} completed, {} violations, min separation {}, pairwise agreement {} ({} episodes), group {}, commit agreement {}, throughput {:.0} veh/h, mean delay {:.2} s, mean batch {:.2} (seed {}{}, {:.1} s wall for {:.1} s simulated{})",
+        "{}{}: {} vehicles, {} completed, {} violations, min separation {}, pairwise agreement {} ({} episodes), group {}, commit agreement {}, throughput {:.0} veh/h, mean delay {:.2} s, mean batch {:.2} (seed {}{policy_note}{}, {:.1} s wall for {:.1} s simulated{})",
         headline,
         reason(s),
         s.vehicles,
@@ -253,6 +288,20 @@ pub fn verdict(s: &Summary) -> String {
         s.wall_s,
         s.sim_s,
         decision_tail(s)
+    )
+}
+
+/// ` (grants N, rejections N, missed N)` under `--policy reservation`.
+fn grants(s: &Summary) -> String {
+    let Some(r) = s.extra.get("reservations") else {
+        return String::new();
+    };
+    let n = |k: &str| r.get(k).and_then(serde_json::Value::as_u64).unwrap_or(0);
+    format!(
+        ": {} grants, {} rejections, {} missed",
+        n("grants"),
+        n("rejections"),
+        n("missed")
     )
 }
 
@@ -291,15 +340,19 @@ mod tests {
 
     #[test]
     fn a_run_without_pair_ticks_does_not_read_as_agreed() {
-        assert_eq!(headline(Outcome::Ok, Some(1.0), 77), "SAFE and AGREED");
-        let unmeasured = headline(Outcome::Ok, None, 77);
+        let la = "least-action";
+        assert_eq!(headline(Outcome::Ok, Some(1.0), 77, la), "SAFE and AGREED");
+        let unmeasured = headline(Outcome::Ok, None, 77, la);
         assert!(!unmeasured.contains("AGREED") && unmeasured.contains("NOT MEASURED"));
         // one vehicle alone has nobody to agree with
-        assert_eq!(headline(Outcome::Ok, None, 1), "SAFE and AGREED");
+        assert_eq!(headline(Outcome::Ok, None, 1, la), "SAFE and AGREED");
         assert_eq!(
-            headline(Outcome::Stuck, None, 77),
+            headline(Outcome::Stuck, None, 77, la),
             Outcome::Stuck.headline()
         );
+        // under reservation nobody orders: no agreement to measure
+        let granted = headline(Outcome::Ok, None, 77, "reservation");
+        assert!(!granted.contains("AGREED") && granted.contains("granted"));
     }
 
     #[test]

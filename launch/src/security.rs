@@ -24,6 +24,7 @@ use std::path::{Path, PathBuf};
 
 use etiquette_common::consensus::Policy;
 use etiquette_common::keys::{Keys, ROOT};
+use etiquette_common::reservation::{junction_count, manager_name};
 use etiquette_common::VehicleId;
 use serde_json::{json, Value};
 
@@ -126,6 +127,8 @@ pub struct RunSecurity {
     pub world: Credential,
     /// Each vehicle's, by id.
     pub vehicles: BTreeMap<VehicleId, Credential>,
+    /// Each junction's reservation manager's (`--policy reservation`).
+    pub managers: BTreeMap<usize, Credential>,
     /// The observer's (given with `--observer`, or generated).
     pub observer: Credential,
     /// A shard's launcher's, on its host's router.
@@ -161,9 +164,11 @@ impl RunSecurity {
         observer: Option<Credential>,
         hosts: usize,
         policy: Policy,
+        managers: usize,
     ) -> Result<Self, String> {
         let taken = |u: &str| {
             [WORLD_USER, LAUNCHER_USER, ROUTER_USER].contains(&u)
+                || u.starts_with("manager-")
                 || ids.iter().any(|id| id.as_str() == u)
         };
         let (observer, observer_generated) = match observer {
@@ -186,19 +191,29 @@ impl RunSecurity {
             .iter()
             .map(|id| Ok((id.clone(), Credential::generate(id.as_str())?)))
             .collect::<Result<BTreeMap<_, _>, String>>()?;
+        let managers = (0..managers)
+            .map(|j| Ok((j, Credential::generate(&manager_name(j))?)))
+            .collect::<Result<BTreeMap<_, _>, String>>()?;
         std::fs::create_dir_all(dir)
             .and_then(|()| std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700)))
             .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
         let line = |c: &Credential| format!("{}:{}\n", c.user, c.password);
         let mut dictionary = line(&world) + &line(&observer) + &line(&launcher) + &line(&router);
-        for c in vehicles.values() {
+        for c in vehicles.values().chain(managers.values()) {
             dictionary += &line(c);
         }
         let dictionary_path = dir.join("dictionary");
         write_private(&dictionary_path, dictionary.as_bytes())?;
         let observer_file = dir.join("observer");
         write_private(&observer_file, line(&observer).as_bytes())?;
-        let acl = acl(keys, ids, &observer.user, &router_ids, policy);
+        let acl = acl(
+            keys,
+            ids,
+            &observer.user,
+            &router_ids,
+            policy,
+            managers.len(),
+        );
         if !router_ids.is_empty() {
             let path = dir.join("routers");
             std::fs::write(&path, router_ids.join("\n") + "\n")
@@ -213,6 +228,7 @@ impl RunSecurity {
         Ok(Self {
             world,
             vehicles,
+            managers,
             observer,
             observer_generated,
             launcher,
@@ -259,6 +275,11 @@ impl RunSecurity {
         let launcher = take(LAUNCHER_USER)?;
         let router = take(ROUTER_USER)?;
         users.remove(&observer.user);
+        let managers: BTreeMap<usize, Credential> = users
+            .iter()
+            .filter_map(|(u, c)| Some((u.strip_prefix("manager-")?.parse().ok()?, c.clone())))
+            .collect();
+        users.retain(|u, _| !u.starts_with("manager-"));
         let vehicles = users
             .into_iter()
             .map(|(user, c)| (VehicleId::new(user), c))
@@ -266,6 +287,7 @@ impl RunSecurity {
         Ok(Self {
             world,
             vehicles,
+            managers,
             observer,
             observer_generated: false,
             launcher,
@@ -289,7 +311,17 @@ impl RunSecurity {
                     .is_some_and(|ks| ks.iter().any(|k| k.as_str() == Some(announce.as_str())))
             })
         });
-        if lets_announce != (policy == Policy::Announce) {
+        let ready = keys.ready_all();
+        let lets_reserve = self.acl["rules"].as_array().is_some_and(|rules| {
+            rules.iter().any(|r| {
+                r["key_exprs"]
+                    .as_array()
+                    .is_some_and(|ks| ks.iter().any(|k| k.as_str() == Some(ready.as_str())))
+            })
+        });
+        if lets_announce != (policy == Policy::Announce)
+            || lets_reserve != (policy == Policy::Reservation)
+        {
             return Err(format!(
                 "{}: drawn for another policy (this run's is {}; draw them with --policy {})",
                 self.dictionary.display(),
@@ -319,6 +351,13 @@ impl RunSecurity {
             )),
             None => Ok(()),
         }
+    }
+
+    /// Junction `j`'s manager's credential.
+    pub fn manager(&self, j: usize) -> Result<&Credential, String> {
+        self.managers
+            .get(&j)
+            .ok_or_else(|| format!("no credential for the manager of junction {j}"))
     }
 
     /// A vehicle's credential.
@@ -351,8 +390,23 @@ pub fn draw_for_run(
     let s = etiquette_common::scenario::Scenario::load(scenario).map_err(|e| e.to_string())?;
     let demand = s.draw_demand(seed.unwrap_or(s.seed));
     let ids: Vec<VehicleId> = demand.iter().map(|a| a.id.clone()).collect();
-    let sec = RunSecurity::create(out, &Keys::new(run_id), &ids, observer, hosts, policy)?;
-    Ok(sec.vehicles.len() + 5)
+    let managers = match policy {
+        Policy::Reservation => {
+            let road = etiquette_common::run::RunRoad::new(&s).map_err(|e| format!("road: {e}"))?;
+            junction_count(&road)
+        }
+        _ => 0,
+    };
+    let sec = RunSecurity::create(
+        out,
+        &Keys::new(run_id),
+        &ids,
+        observer,
+        hosts,
+        policy,
+        managers,
+    )?;
+    Ok(sec.vehicles.len() + sec.managers.len() + 5)
 }
 
 /// 128 random bits from the system, in hex (a password, a zenoh id).
@@ -403,6 +457,7 @@ pub fn acl(
     observer: &str,
     router_ids: &[String],
     policy: Policy,
+    managers: usize,
 ) -> Value {
     let k = |suffix: &str| format!("{}/{suffix}", keys.base());
     // only a control policy's vehicles may say their decisions: under the
@@ -528,12 +583,50 @@ pub fn acl(
         subjects.push(json!({"id": "routers-by-id", "zids": router_ids}));
         router_subjects.push("routers-by-id");
     }
+    let mut world_rules = vec![
+        "world-put",
+        "world-subscribe",
+        "world-receive",
+        "world-watch",
+        "world-see-tokens",
+    ];
+    let reservation = policy == Policy::Reservation;
+    if reservation {
+        // the managers' words and tokens, which the clock waits for
+        rules.push(rule(
+            "world-hear-managers".into(),
+            &["declare_subscriber"],
+            "ingress",
+            vec![keys.ready_all()],
+        ));
+        rules.push(rule(
+            "world-managers-words".into(),
+            &["put"],
+            "egress",
+            vec![keys.ready_all()],
+        ));
+        rules.push(rule(
+            "world-watch-managers".into(),
+            &["declare_liveliness_subscriber"],
+            "ingress",
+            vec![keys.manager_alive_all()],
+        ));
+        rules.push(rule(
+            "world-see-managers".into(),
+            &["liveliness_token"],
+            "egress",
+            vec![keys.manager_alive_all()],
+        ));
+        world_rules.extend([
+            "world-hear-managers",
+            "world-managers-words",
+            "world-watch-managers",
+            "world-see-managers",
+        ]);
+    }
     let mut policies = vec![
         json!({"rules": ["vehicles-subscribe", "vehicles-receive"], "subjects": ["vehicles"]}),
-        json!({
-            "rules": ["world-put", "world-subscribe", "world-receive", "world-watch", "world-see-tokens"],
-            "subjects": ["world"],
-        }),
+        json!({"rules": world_rules, "subjects": ["world"]}),
         json!({"rules": ["observer-subscribe", "observer-receive"], "subjects": ["observer"]}),
         json!({
             "rules": ["launcher-put", "launcher-subscribe", "launcher-receive"],
@@ -547,6 +640,13 @@ pub fn acl(
         if announce {
             puts.push(keys.announce_any_point(id));
         }
+        if reservation {
+            puts.push(keys.request_any(id));
+        }
+        let mut own_hears = vec![keys.odom(id)];
+        if reservation {
+            own_hears.push(keys.replies_for(id));
+        }
         rules.push(rule(own("put"), &["put"], "ingress", puts));
         rules.push(rule(
             own("token"),
@@ -558,18 +658,43 @@ pub fn acl(
             own("odom-subscribe"),
             &["declare_subscriber"],
             "ingress",
-            vec![keys.odom(id)],
+            own_hears.clone(),
         ));
-        rules.push(rule(
-            own("odom-receive"),
-            &["put"],
-            "egress",
-            vec![keys.odom(id)],
-        ));
+        rules.push(rule(own("odom-receive"), &["put"], "egress", own_hears));
         let subject = format!("vehicle-{id}");
         subjects.push(json!({"id": subject, "usernames": [id.as_str()]}));
         policies.push(json!({
             "rules": [own("put"), own("token"), own("odom-subscribe"), own("odom-receive")],
+            "subjects": [subject],
+        }));
+    }
+    for j in 0..managers {
+        let name = manager_name(j);
+        let own = |what: &str| format!("{name}-{what}");
+        let hears = vec![keys.requests_to(j), keys.clock(), keys.over()];
+        rules.push(rule(
+            own("put"),
+            &["put"],
+            "ingress",
+            vec![keys.replies_of(j), keys.ready(j)],
+        ));
+        rules.push(rule(
+            own("token"),
+            &["liveliness_token"],
+            "ingress",
+            vec![keys.manager_alive(j)],
+        ));
+        rules.push(rule(
+            own("subscribe"),
+            &["declare_subscriber"],
+            "ingress",
+            hears.clone(),
+        ));
+        rules.push(rule(own("receive"), &["put"], "egress", hears));
+        let subject = format!("subject-{name}");
+        subjects.push(json!({"id": subject, "usernames": [name]}));
+        policies.push(json!({
+            "rules": [own("put"), own("token"), own("subscribe"), own("receive")],
             "subjects": [subject],
         }));
     }
@@ -621,7 +746,8 @@ mod tests {
             &ids,
             "observer",
             &["1a2b".to_owned()],
-            Policy::LeastAction,
+            Policy::Reservation,
+            2,
         );
         // zenoh reads it (unknown fields are rejected there)
         let mut c = zenoh::Config::default();
@@ -636,12 +762,24 @@ mod tests {
             rule("v0002-put")["key_exprs"],
             json!([
                 "etiquette/v1/r1/cell/*/*/v0002",
-                "etiquette/v1/r1/cmd/v0002"
+                "etiquette/v1/r1/cmd/v0002",
+                "etiquette/v1/r1/reserve/*/request/v0002"
             ])
         );
-        // the world's, the launcher's, the routers' and one per vehicle:
-        // nobody else puts
-        assert_eq!(ingress_puts.len(), 5);
+        assert_eq!(
+            rule("manager-1-put")["key_exprs"],
+            json!([
+                "etiquette/v1/r1/reserve/1/reply/*",
+                "etiquette/v1/r1/reserve/1/ready"
+            ])
+        );
+        // the world's, the launcher's, the routers', one per vehicle and
+        // one per manager: nobody else puts
+        assert_eq!(ingress_puts.len(), 7);
+        // a run of the default policy lets no vehicle say a decision
+        let quiet = acl(&keys, &ids, "observer", &[], Policy::LeastAction, 0);
+        let text = quiet.to_string();
+        assert!(!text.contains("reserve") && !text.contains("announce"), "{text}");
         assert_eq!(acl["default_permission"], "deny");
     }
 }

@@ -129,7 +129,9 @@ pub struct WireRate {
 
 impl Summary {
     /// Messages and bytes per vehicle per second of the families that
-    /// carry decisions (`announce`): zero under the default policies.
+    /// carry decisions (`announce`; `request` and `reply`): zero under the
+    /// default policies. (A manager's `ready` is the lockstep's
+    /// bookkeeping, as the clock is, and is not counted here.)
     pub fn decision_traffic(&self) -> WireRate {
         let mut r = WireRate {
             messages: 0.0,
@@ -146,7 +148,7 @@ impl Summary {
 }
 
 /// The key families that carry decisions, only under a control policy.
-pub const DECISION_FAMILIES: [&str; 1] = ["announce"];
+pub const DECISION_FAMILIES: [&str; 3] = ["announce", "request", "reply"];
 
 /// One conflict zone's share of the summary.
 #[derive(Debug, Clone, Serialize)]
@@ -313,9 +315,23 @@ pub struct AgentCounts {
     pub decision_cpu_us: Vec<u32>,
     /// The slowest decision: its time (µs), vehicle and tick.
     pub slowest_decision: Option<(u32, String, u64)>,
-    /// What the agents put on the bus, per key family: messages and
-    /// payload bytes, over all agents.
+    /// What the agents (and the reservation managers) put on the bus, per
+    /// key family: messages and payload bytes.
     pub sent: BTreeMap<String, (u64, u64)>,
+    /// Under `--policy reservation`: the agents' requests, grants,
+    /// rejections, missed grants and timeouts, summed.
+    pub reservations: BTreeMap<String, u64>,
+}
+
+/// Adds a counts file's `sent` (per family: messages, bytes) to `into`.
+fn add_sent(into: &mut BTreeMap<String, (u64, u64)>, counts: &Value) {
+    if let Some(o) = counts.get("sent").and_then(Value::as_object) {
+        for (family, t) in o {
+            let tally = into.entry(family.clone()).or_default();
+            tally.0 += t["messages"].as_u64().unwrap_or(0);
+            tally.1 += t["bytes"].as_u64().unwrap_or(0);
+        }
+    }
 }
 
 /// Merges the agents' fault records into `events.jsonl` (once: the merged
@@ -350,11 +366,12 @@ pub fn merge_agent_records(run_dir: &Path) -> Result<AgentCounts, String> {
                         n.as_u64().unwrap_or(0);
                 }
             }
-            if let Some(o) = v.get("sent").and_then(Value::as_object) {
-                for (family, t) in o {
-                    let tally = out.sent.entry(family.clone()).or_default();
-                    tally.0 += t["messages"].as_u64().unwrap_or(0);
-                    tally.1 += t["bytes"].as_u64().unwrap_or(0);
+            add_sent(&mut out.sent, &v);
+            if let Some(r) = v.get("reservations").and_then(Value::as_object) {
+                for (what, n) in r {
+                    if let Some(n) = n.as_u64() {
+                        *out.reservations.entry(what.clone()).or_default() += n;
+                    }
                 }
             }
             let n = |k: &str| v.get(k).and_then(Value::as_u64);
@@ -389,6 +406,21 @@ pub fn merge_agent_records(run_dir: &Path) -> Result<AgentCounts, String> {
                     out.slowest_decision = Some((us, id, k));
                 }
             }
+        }
+    }
+    // the reservation managers' traffic (`managers/<j>.json`)
+    if let Ok(rd) = std::fs::read_dir(run_dir.join("managers")) {
+        let mut files: Vec<_> = rd.filter_map(Result::ok).map(|e| e.path()).collect();
+        files.sort();
+        for f in files
+            .iter()
+            .filter(|f| f.extension().is_some_and(|x| x == "json"))
+        {
+            let v: Value = serde_json::from_slice(
+                &std::fs::read(f).map_err(|e| format!("{}: {e}", f.display()))?,
+            )
+            .map_err(|e| format!("{}: {e}", f.display()))?;
+            add_sent(&mut out.sent, &v);
         }
     }
     out.faults = faults
@@ -723,6 +755,21 @@ pub fn summarize(
             "declarations_per_agent_s".into(),
             ((rate * 1000.0).round() / 1000.0).into(),
         );
+    }
+    if !counts.reservations.is_empty() {
+        let n = |k: &str| counts.reservations.get(k).copied().unwrap_or(0);
+        let kept = (n("grants") > 0)
+            .then(|| 1.0 - n("missed") as f64 / n("grants") as f64)
+            .map(|x| (x * 10_000.0).round() / 10_000.0);
+        let mut r = json!(counts.reservations);
+        r["grants_kept"] = json!(kept);
+        extra.insert("reservations".into(), r);
+    }
+    if let Some(lost) = world
+        .get("managers_lost")
+        .filter(|v| v.as_array().is_some_and(|a| !a.is_empty()))
+    {
+        extra.insert("managers_lost".into(), lost.clone());
     }
     let round3 = |x: f64| (x * 1000.0).round() / 1000.0;
     let wire_per_vehicle_s = if agent_s > 0.0 {

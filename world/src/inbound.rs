@@ -18,12 +18,21 @@ use crate::{Status, Vehicle, WorldReport};
 pub(crate) struct Tokens {
     pub(crate) up: BTreeSet<VehicleId>,
     pub(crate) gone_before_entry: BTreeSet<VehicleId>,
+    /// Reservation managers (`--policy reservation`) whose token is up, and
+    /// the last tick each said it handled.
+    pub(crate) managers: BTreeMap<usize, Option<u64>>,
+    /// Managers whose token vanished, and when (tick).
+    pub(crate) managers_gone: BTreeMap<usize, u64>,
 }
 
 pub(crate) enum Inbound {
     Command(VehicleId, u64, f64),
     Rejected(&'static str),
     Alive(VehicleId, bool),
+    /// A manager's word that it handled a tick.
+    Ready(usize, u64),
+    /// A manager's token, up or gone.
+    ManagerAlive(usize, bool),
 }
 
 pub(crate) fn drain(
@@ -54,6 +63,26 @@ pub(crate) fn apply(
             if let Some(v) = index.get(&id).and_then(|&i| vehicles.get_mut(i)) {
                 if v.status == Status::Active && v.cmd.is_none_or(|(old, _)| ck >= old) {
                     v.cmd = Some((ck, u));
+                }
+            }
+        }
+        Inbound::Ready(j, ready_k) => {
+            if let Some(last) = tokens.managers.get_mut(&j) {
+                *last = Some(last.map_or(ready_k, |l| l.max(ready_k)));
+            }
+        }
+        Inbound::ManagerAlive(j, up) => {
+            if up {
+                if !tokens.managers_gone.contains_key(&j) {
+                    tokens.managers.entry(j).or_insert(None);
+                }
+            } else if tokens.managers.remove(&j).is_some() {
+                tokens.managers_gone.insert(j, k);
+                report.managers_lost.push(j);
+                tracing::warn!(junction = j, "reservation manager lost");
+                if let Some(rec) = rec {
+                    let t = k as f64 * rec.dt;
+                    let _ = rec.event(k, t, "manager_lost", json!({"junction": j}));
                 }
             }
         }

@@ -39,11 +39,13 @@ use etiquette_common::VehicleId;
 
 mod inbound;
 mod lost;
+pub mod manager;
 mod record;
 mod report;
 mod sensor;
 mod tick;
 
+pub use manager::{run_manager, ManagerConfig};
 pub use report::WorldReport;
 pub use tick::run;
 

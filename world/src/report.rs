@@ -71,6 +71,9 @@ pub struct WorldReport {
     /// tick), `integrate`, `check` (standstill, zone events, completions,
     /// separation) and `record` (trajectory rows); `total` is their sum.
     pub tick_ms: BTreeMap<String, f64>,
+    /// Under `--policy reservation`: the junctions whose manager was lost
+    /// during the run (its token vanished, or it never came up).
+    pub managers_lost: Vec<usize>,
 }
 
 /// Wall time spent per phase of the world's tick (see

@@ -7,8 +7,10 @@ use std::future::Future;
 use std::io::{BufWriter, Write};
 use std::time::Duration;
 
+use etiquette_common::consensus::Policy;
 use etiquette_common::dynamics::{step, VehicleState};
 use etiquette_common::keys::{cell_of, Keys};
+use etiquette_common::reservation::junction_count;
 use etiquette_common::run::{agent_wanted, ClockMode, RunRoad, AGENTS_QUEUED_PER_LANE};
 use etiquette_common::scenario::Arrival;
 use etiquette_common::separation::{check_separation, Footprint};
@@ -89,6 +91,56 @@ pub async fn run(
         .await
         .map_err(bus)?;
 
+    // under `--policy reservation`, the junctions' managers: the clock
+    // waits for each one's word every tick, while its token is up
+    let managers = if m.policy == Policy::Reservation {
+        junction_count(&road)
+    } else {
+        0
+    };
+    let mut manager_subs = Vec::new();
+    if managers > 0 {
+        let txr = tx.clone();
+        manager_subs.push(
+            session
+                .declare_subscriber(keys.ready_all())
+                .callback(move |sample| {
+                    let key = sample.key_expr().as_str();
+                    let j = key.rsplit('/').nth(1).and_then(|j| j.parse().ok());
+                    match (j, wire::decode(&sample.payload().to_bytes())) {
+                        (Some(j), Ok(Message::Tick(t))) => {
+                            let _ = txr.send(Inbound::Ready(j, t.k));
+                        }
+                        _ => {
+                            let _ = txr.send(Inbound::Rejected("bad_ready"));
+                        }
+                    }
+                })
+                .await
+                .map_err(bus)?,
+        );
+    }
+    let txm = tx.clone();
+    let _manager_tokens = if managers > 0 {
+        Some(
+            session
+                .liveliness()
+                .declare_subscriber(keys.manager_alive_all())
+                .history(true)
+                .callback(move |sample| {
+                    let key = sample.key_expr().as_str();
+                    if let Some(j) = key.rsplit('/').nth(1).and_then(|j| j.parse().ok()) {
+                        let _ =
+                            txm.send(Inbound::ManagerAlive(j, sample.kind() == SampleKind::Put));
+                    }
+                })
+                .await
+                .map_err(bus)?,
+        )
+    } else {
+        None
+    };
+
     std::fs::create_dir_all(&cfg.run_dir)?;
     let mut rec = Record {
         traj: BufWriter::new(File::create(cfg.run_dir.join("trajectories.csv"))?),
@@ -120,6 +172,28 @@ pub async fn run(
     let mut ticker = tokio::time::interval(Duration::from_secs_f64(dt));
     ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
 
+    // every manager up before the first tick, or known missing
+    if managers > 0 {
+        let deadline = tokio::time::Instant::now() + cfg.agent_timeout;
+        while tokens.managers.len() < managers {
+            tokio::select! {
+                msg = rx.recv() => match msg {
+                    Some(msg) => apply(msg, &mut tokens, &mut vehicles, &index, &mut report, 0, None),
+                    None => return Err(WorldError::Bus("inbound channel closed".into())),
+                },
+                _ = tokio::time::sleep_until(deadline) => {
+                    for j in (0..managers).filter(|j| !tokens.managers.contains_key(j)) {
+                        tracing::warn!(junction = j, "reservation manager never came up");
+                        rec.event(0, 0.0, "manager_lost", json!({"junction": j, "never_up": true}))?;
+                        tokens.managers_gone.insert(j, 0);
+                        report.managers_lost.push(j);
+                    }
+                    break;
+                }
+                _ = &mut shutdown => return Err(WorldError::Interrupted),
+            }
+        }
+    }
     let mut k: u64 = 0;
     let mut clock = PhaseClock::default();
     loop {
@@ -341,7 +415,8 @@ pub async fn run(
                 loop {
                     let waiting = vehicles
                         .iter()
-                        .any(|v| v.status == Status::Active && v.cmd.is_none_or(|(ck, _)| ck != k));
+                        .any(|v| v.status == Status::Active && v.cmd.is_none_or(|(ck, _)| ck != k))
+                        || tokens.managers.values().any(|r| r.is_none_or(|rk| rk < k));
                     if !waiting {
                         break;
                     }
@@ -352,7 +427,8 @@ pub async fn run(
                         },
                         _ = tokio::time::sleep_until(deadline) => {
                             report.unresponsive += 1;
-                            let silent: Vec<String> = vehicles.iter().filter(|v| v.status == Status::Active && v.cmd.is_none_or(|(ck, _)| ck != k)).map(|v| v.id.to_string()).collect();
+                            let mut silent: Vec<String> = vehicles.iter().filter(|v| v.status == Status::Active && v.cmd.is_none_or(|(ck, _)| ck != k)).map(|v| v.id.to_string()).collect();
+                            silent.extend(tokens.managers.iter().filter(|(_, r)| r.is_none_or(|rk| rk < k)).map(|(j, _)| etiquette_common::reservation::manager_name(*j)));
                             rec.event(k, t, "unresponsive", json!({"ids": silent}))?;
                             break;
                         }
@@ -549,6 +625,7 @@ pub async fn run(
     )?;
     drop(cmd_sub);
     drop(alive_sub);
+    drop(manager_subs);
     tracing::info!(
         ticks = report.ticks,
         violations = report.violations,

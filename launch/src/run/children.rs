@@ -91,3 +91,29 @@ pub(super) fn own_cpu_s() -> Option<f64> {
     let ticks = |i: usize| fields.get(i)?.parse::<u64>().ok();
     Some((ticks(11)? + ticks(12)?) as f64 / 100.0)
 }
+
+/// Ends the reservation managers (`--policy reservation`) once the world
+/// has and the launcher has said so (`over`, which each manager hears and
+/// ends on, writing its counts); kills any still running after `grace`. A
+/// manager that had already ended died during the run: its failure, by
+/// name (`manager-<j>`).
+pub(super) async fn stop_managers(
+    managers: &mut Vec<(String, Child)>,
+    grace: std::time::Duration,
+) -> Vec<String> {
+    let mut failures = Vec::new();
+    let deadline = tokio::time::Instant::now() + grace;
+    for (j, c) in managers.iter_mut() {
+        match tokio::time::timeout_at(deadline, c.wait()).await {
+            Ok(Ok(status)) if status.success() => {}
+            Ok(Ok(status)) => failures.push(format!("{j} exited with {status}")),
+            _ => {
+                failures.push(format!("{j} did not end when the run was over; killed"));
+                let _ = c.start_kill();
+                let _ = c.wait().await;
+            }
+        }
+    }
+    managers.clear();
+    failures
+}

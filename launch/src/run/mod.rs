@@ -46,7 +46,9 @@ mod progress;
 mod shard;
 
 pub use children::CHILD_ZENOH_RUNTIME;
-use children::{died_event, kill_all, own_cpu_s, spawn_child, stop_world, wait_world};
+use children::{
+    died_event, kill_all, own_cpu_s, spawn_child, stop_managers, stop_world, wait_world,
+};
 pub use options::{
     DriverOverrides, FaultOverrides, Finished, PartOutcome, RunError, RunOptions, RunOutcome,
     Security,
@@ -201,6 +203,13 @@ pub async fn run(
     };
     let keys = Keys::new(&prefix);
     let ids: Vec<_> = demand.iter().map(|a| a.id.clone()).collect();
+    let road = RunRoad::new(&scenario).map_err(|e| format!("road: {e}"))?;
+    // under `--policy reservation`, a manager process per junction, run
+    // by the launcher that runs the world
+    let managers = match opts.policy {
+        Policy::Reservation => etiquette_common::reservation::junction_count(&road),
+        _ => 0,
+    };
     let secrets = match &opts.security {
         Security::Secured { observer } => Some(RunSecurity::create(
             &run_dir.join("bus"),
@@ -209,6 +218,7 @@ pub async fn run(
             observer.clone(),
             0,
             opts.policy,
+            managers,
         )?),
         Security::Given(dir) => {
             let s = RunSecurity::load(dir).map_err(|e| format!("--credentials: {e}"))?;
@@ -265,7 +275,6 @@ pub async fn run(
         }
         a
     };
-    let road = RunRoad::new(&scenario).map_err(|e| format!("road: {e}"))?;
     // this launcher's vehicles: all of them, or its shard's
     let mine: Vec<bool> = match opts.shard {
         Some(sh) => {
@@ -310,6 +319,31 @@ pub async fn run(
     } else {
         None
     };
+    let mut manager_children: Vec<(String, Child)> = Vec::new();
+    if world.is_some() {
+        for j in 0..managers {
+            let mut args = common_args("manager");
+            args.push("--junction".into());
+            args.push(j.to_string());
+            let credential = match &secrets {
+                Some(s) => Some(s.manager(j)?),
+                None => None,
+            };
+            let name = etiquette_common::reservation::manager_name(j);
+            let log = run_dir.join("logs").join(format!("{name}.log"));
+            match spawn_child(&exe, &args, &log, credential) {
+                Ok(c) => manager_children.push((name, c)),
+                Err(e) => {
+                    stop_world(&mut world).await;
+                    kill_all(&mut manager_children).await;
+                    return Err(e);
+                }
+            }
+        }
+        if managers > 0 {
+            tracing::info!(managers, "reservation managers started");
+        }
+    }
     let mut agents: Vec<(String, Child)> = Vec::new();
     // Each entry lane's queue outside the network, as indices into the
     // demand in arrival order, as the world queues them; a vehicle leaves
@@ -433,6 +467,7 @@ pub async fn run(
     if let Err(e) = spawn_due(0.0, &queues, &mut agents, &mut spawned, &mut spawned_count) {
         stop_world(&mut world).await;
         kill_all(&mut agents).await;
+        kill_all(&mut manager_children).await;
         return Err(e);
     }
     // reap finished agents: one that ended badly, not by an injected
@@ -532,18 +567,21 @@ pub async fn run(
             _ = &mut shutdown => {
                 stop_world(&mut world).await;
                 kill_all(&mut agents).await;
+                kill_all(&mut manager_children).await;
                 let _ = session.close().await;
                 return Err("interrupted".into());
             }
         }
     };
     progress.finish();
-    if collector.is_some() {
-        // the other shards' agents may go: the world has ended
+    if collector.is_some() || !manager_children.is_empty() {
+        // the other shards' agents and the managers may go: the world has
+        // ended
         if let Err(e) = shard::say_over(&session, &keys).await {
             failures.push(e);
         }
     }
+    failures.extend(stop_managers(&mut manager_children, opts.agent_timeout).await);
     // crashes whose time (or vehicle) never came before the run ended
     for (id, at_s, _) in crash.drain(..) {
         tracing::warn!(id = %id, at_s, "crash fault: the run ended first");

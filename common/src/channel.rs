@@ -1,16 +1,17 @@
 //! One receiving end of the run's fault model: what an accepted message
 //! goes through before the agent may use it — dropped, delayed, held back
 //! or duplicated, as the seed decides per link and stamp
-//! ([`etiquette_common::faults::Faults::fate`]) — and its delivery when
-//! its time comes. Beacons ([`crate::sense`]) and announced decisions
-//! ([`crate::announcements`]) each take one.
+//! ([`crate::faults::Faults::fate`]) — and its delivery when
+//! its time comes. An agent's beacons and announced decisions, a
+//! reservation manager's requests and an agent's replies each take one.
+//! Pure: the caller hears the messages and says what time it is.
 
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
-use etiquette_common::faults::{BurstState, Fate, Faults};
-use etiquette_common::run::{ClockMode, Manifest};
-use etiquette_common::VehicleId;
+use crate::faults::{BurstState, Fate, Faults};
+use crate::run::{ClockMode, Manifest};
+use crate::VehicleId;
 use serde_json::{json, Map, Value};
 
 /// When a held message becomes visible.
@@ -35,7 +36,8 @@ pub struct Channel<T> {
 }
 
 impl<T: Clone> Channel<T> {
-    /// The channel into vehicle `me`'s agent of the run `m`.
+    /// The channel into `me` (a vehicle's agent, or a manager) of the run
+    /// `m`.
     pub fn new(me: VehicleId, m: &Manifest) -> Self {
         Self {
             me,

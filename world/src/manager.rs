@@ -1,0 +1,308 @@
+//! A junction's intersection manager (`--policy reservation`): a process of
+//! its own, on the run's bus, like the world. See
+//! [`etiquette_common::reservation`] for the protocol.
+//!
+//! [`run_manager`] declares its request subscriber and the clock's, then
+//! its liveliness token (`reserve/<j>/alive`: the world waits for it
+//! before the first tick, and stops waiting for the manager when it
+//! vanishes). On each tick `k` of the clock it:
+//! 1. takes the requests due by `k`, through the run's fault model (each
+//!    vehicle's link to the manager, [`Channel`]) — in lockstep, those
+//!    stamped `k − 1 − delay` and earlier;
+//! 2. forgets the reservations whose every zone is left, and handles the
+//!    requests in a fixed order (stamp, then vehicle), first come first
+//!    served ([`Manager::handle`]);
+//! 3. publishes each reply, then its word that tick `k` is handled
+//!    (`reserve/<j>/ready`).
+//!
+//! Why this is deterministic in lockstep: a vehicle publishes its request
+//! of tick `k − 1` before its command; the world publishes the clock of
+//! `k` only after every command of `k − 1`; so, with one router and its
+//! per-link FIFO, the request reaches the manager before the clock of `k`
+//! does. The manager's replies of `k` go out before its word, and the world
+//! sends the odometry of `k + 1` only after that word: a reply of `k`
+//! reaches its vehicle before the vehicle's tick `k + 1`, where (its delay
+//! permitting) it is due.
+//!
+//! Its record: every request and its answer in `managers/<j>.jsonl`, its
+//! counts in `managers/<j>.json`, and the faults it injected on requests
+//! in `agents/manager-<j>.faults.jsonl` (merged into the run's events with
+//! the agents').
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::future::Future;
+use std::io::{BufWriter, Write};
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use etiquette_common::channel::Channel;
+use etiquette_common::keys::{Family, Keys};
+use etiquette_common::reservation::{junctions, manager_name, passages, Manager, Passage};
+use etiquette_common::run::{Manifest, RunRoad};
+use etiquette_common::wire::{self, Message, Reply, Request, Tick};
+use etiquette_common::VehicleId;
+use serde_json::json;
+use tokio::sync::mpsc;
+use zenoh::qos::CongestionControl;
+use zenoh::Session;
+
+use crate::{bus, WorldError};
+
+/// A manager's configuration.
+#[derive(Debug, Clone)]
+pub struct ManagerConfig {
+    /// The run's inputs.
+    pub manifest: Manifest,
+    /// Its junction.
+    pub junction: usize,
+    /// The run directory.
+    pub run_dir: PathBuf,
+}
+
+/// What the manager heard, before the fault model: requests that passed
+/// the checks, and the rejected ones by cause.
+struct Inbox {
+    channel: Channel<Request>,
+    rejected: BTreeMap<String, u64>,
+    received: u64,
+}
+
+/// Whether `req`, heard on `key`, is a request this manager can book: on
+/// its own vehicle's key, of a vehicle of the run whose route passes the
+/// junction, at a possible speed. The vehicle's passage, or the cause.
+fn check<'a>(
+    key: &str,
+    req: &Request,
+    keys: &Keys,
+    junction: usize,
+    route_of: &BTreeMap<VehicleId, usize>,
+    passages: &'a [Vec<Passage>],
+    v_max: f64,
+) -> Result<&'a Passage, &'static str> {
+    match keys.family(key) {
+        Some(Family::Request(j, id))
+            if j == junction && id == req.id.as_str() && req.junction as usize == junction => {}
+        _ => return Err("forged_id"),
+    }
+    let route = *route_of.get(&req.id).ok_or("unknown_vehicle")?;
+    let passage = passages
+        .get(route)
+        .and_then(|ps| ps.iter().find(|p| p.junction == junction))
+        .ok_or("wrong_junction")?;
+    if !(0.0..=v_max + 0.05).contains(&req.speed_mps) || req.arrive_s < 0.0 {
+        return Err("impossible_request");
+    }
+    Ok(passage)
+}
+
+async fn publish(
+    session: &Session,
+    key: String,
+    msg: &Message,
+    sent: &mut BTreeMap<&'static str, (u64, u64)>,
+    family: &'static str,
+) -> Result<(), WorldError> {
+    let payload = wire::encode(msg);
+    let tally = sent.entry(family).or_default();
+    tally.0 += 1;
+    tally.1 += payload.len() as u64;
+    session
+        .put(key, payload)
+        .congestion_control(CongestionControl::Block)
+        .await
+        .map_err(bus)
+}
+
+/// Runs junction `cfg.junction`'s manager until the launcher says the run
+/// is over (`over`, once the world has ended) or `shutdown` resolves.
+pub async fn run_manager(
+    cfg: ManagerConfig,
+    session: Session,
+    shutdown: impl Future<Output = ()>,
+) -> Result<(), WorldError> {
+    let m = &cfg.manifest;
+    let j = cfg.junction;
+    let keys = Keys::new(&m.prefix);
+    let road = RunRoad::new(&m.scenario).map_err(WorldError::Road)?;
+    let of_point = junctions(&road);
+    if !of_point.contains(&j) {
+        return Err(WorldError::Road(format!(
+            "no junction {j}: the road has {}",
+            of_point.iter().max().map_or(0, |x| x + 1)
+        )));
+    }
+    let passages = Arc::new(passages(&road, &of_point));
+    let route_of: Arc<BTreeMap<VehicleId, usize>> = Arc::new(
+        m.demand
+            .iter()
+            .map(|a| (a.id.clone(), a.route_index))
+            .collect(),
+    );
+    let p = m.scenario.params;
+    let me = VehicleId::new(manager_name(j));
+    tracing::info!(junction = j, seed = m.seed, "manager starting");
+
+    let inbox = Arc::new(Mutex::new(Inbox {
+        channel: Channel::new(me.clone(), m),
+        rejected: BTreeMap::new(),
+        received: 0,
+    }));
+    let (ib, ks, ps, rs) = (
+        Arc::clone(&inbox),
+        keys.clone(),
+        Arc::clone(&passages),
+        Arc::clone(&route_of),
+    );
+    let _requests = session
+        .declare_subscriber(keys.requests_to(j))
+        .callback(move |sample| {
+            let Ok(mut ib) = ib.lock() else { return };
+            ib.received += 1;
+            let key = sample.key_expr().as_str();
+            let cause = match wire::decode(&sample.payload().to_bytes()) {
+                Ok(Message::Request(req)) => {
+                    match check(key, &req, &ks, j, &rs, &ps, p.v_max_mps) {
+                        Ok(_) => {
+                            let (id, k) = (req.id.clone(), req.k);
+                            let link = VehicleId::new(format!("{id}@reserve"));
+                            let mut fields = serde_json::Map::new();
+                            fields.insert("message".into(), json!("request"));
+                            fields.insert("request_k".into(), json!(k));
+                            ib.channel.admit(req, &id, &link, k, Instant::now(), fields);
+                            return;
+                        }
+                        Err(cause) => cause,
+                    }
+                }
+                Ok(_) => "wrong_kind",
+                Err(e) => e.cause(),
+            };
+            *ib.rejected.entry(cause.to_owned()).or_default() += 1;
+        })
+        .await
+        .map_err(bus)?;
+    let (ctx, mut crx) = mpsc::unbounded_channel::<Tick>();
+    let _clock = session
+        .declare_subscriber(keys.clock())
+        .callback(move |sample| {
+            if let Ok(Message::Tick(t)) = wire::decode(&sample.payload().to_bytes()) {
+                let _ = ctx.send(t);
+            }
+        })
+        .await
+        .map_err(bus)?;
+    let (otx, mut orx) = mpsc::unbounded_channel::<()>();
+    let _over = session
+        .declare_subscriber(keys.over())
+        .callback(move |_| {
+            let _ = otx.send(());
+        })
+        .await
+        .map_err(bus)?;
+    let dir = cfg.run_dir.join("managers");
+    std::fs::create_dir_all(&dir)?;
+    std::fs::create_dir_all(cfg.run_dir.join("agents"))?;
+    let mut audit = BufWriter::new(File::create(dir.join(format!("{j}.jsonl")))?);
+    let mut faults_out = BufWriter::new(File::create(
+        cfg.run_dir
+            .join("agents")
+            .join(format!("{}.faults.jsonl", manager_name(j))),
+    )?);
+    let _token = session
+        .liveliness()
+        .declare_token(keys.manager_alive(j))
+        .await
+        .map_err(bus)?;
+
+    let mut book = Manager::new();
+    let mut sent: BTreeMap<&'static str, (u64, u64)> = BTreeMap::new();
+    let (mut granted, mut rejected, mut ticks) = (0u64, 0u64, 0u64);
+    let mut shutdown = std::pin::pin!(shutdown);
+    loop {
+        let tick = tokio::select! {
+            t = crx.recv() => match t { Some(t) => t, None => break },
+            _ = orx.recv() => break,
+            _ = &mut shutdown => break,
+        };
+        ticks += 1;
+        let (mut due, faults) = {
+            let mut ib = inbox
+                .lock()
+                .map_err(|_| WorldError::Bus("manager inbox poisoned".into()))?;
+            let due = ib.channel.due(tick.k, Instant::now());
+            (due, std::mem::take(&mut ib.channel.fault_log))
+        };
+        for mut f in faults {
+            f["k"] = json!(tick.k);
+            f["t"] = json!(tick.t);
+            writeln!(faults_out, "{f}")?;
+        }
+        due.sort_by(|a, b| a.k.cmp(&b.k).then_with(|| a.id.cmp(&b.id)));
+        book.expire(tick.t);
+        for req in due {
+            let Some(passage) = route_of
+                .get(&req.id)
+                .and_then(|&r| passages[r].iter().find(|p| p.junction == j))
+            else {
+                continue;
+            };
+            let ok = book.handle(&req.id, passage, req.arrive_s, req.speed_mps, &p);
+            if ok {
+                granted += 1;
+            } else {
+                rejected += 1;
+            }
+            writeln!(
+                audit,
+                "{}",
+                json!({"k": tick.k, "t": tick.t, "id": req.id, "request_k": req.k,
+                       "arrive_s": req.arrive_s, "speed_mps": req.speed_mps, "granted": ok})
+            )?;
+            let reply = Reply {
+                id: req.id.clone(),
+                k: tick.k,
+                junction: j as u32,
+                request_k: req.k,
+                granted: ok,
+                arrive_s: req.arrive_s,
+                speed_mps: req.speed_mps,
+            };
+            let key = keys.reply(j, &req.id);
+            publish(&session, key, &Message::Reply(reply), &mut sent, "reply").await?;
+        }
+        audit.flush()?;
+        faults_out.flush()?;
+        let ready = Message::Tick(tick);
+        publish(&session, keys.ready(j), &ready, &mut sent, "ready").await?;
+    }
+    write_counts(&cfg, j, &inbox, &sent, granted, rejected, ticks)?;
+    Ok(())
+}
+
+fn write_counts(
+    cfg: &ManagerConfig,
+    j: usize,
+    inbox: &Mutex<Inbox>,
+    sent: &BTreeMap<&'static str, (u64, u64)>,
+    granted: u64,
+    rejected: u64,
+    ticks: u64,
+) -> Result<(), WorldError> {
+    let (received, rejected_messages) = inbox
+        .lock()
+        .map(|ib| (ib.received, ib.rejected.clone()))
+        .unwrap_or_default();
+    let body = json!({
+        "junction": j, "ticks": ticks, "granted": granted, "rejected": rejected,
+        "received": received, "rejected_messages": rejected_messages,
+        "sent": sent.iter().map(|(f, (n, b))| ((*f).to_owned(), json!({"messages": n, "bytes": b})))
+            .collect::<serde_json::Map<String, serde_json::Value>>(),
+    });
+    let path = cfg.run_dir.join("managers").join(format!("{j}.json"));
+    let tmp = path.with_extension("json.tmp");
+    std::fs::write(&tmp, body.to_string())?;
+    std::fs::rename(&tmp, &path)?;
+    Ok(())
+}
