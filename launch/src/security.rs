@@ -777,9 +777,12 @@ mod tests {
         // one per manager: nobody else puts
         assert_eq!(ingress_puts.len(), 7);
         // a run of the default policy lets no vehicle say a decision
-        let quiet = acl(&keys, &ids, "observer", &[], Policy::LeastAction, 0);
+        let quiet = super::acl(&keys, &ids, "observer", &[], Policy::LeastAction, 0);
         let text = quiet.to_string();
-        assert!(!text.contains("reserve") && !text.contains("announce"), "{text}");
+        assert!(
+            !text.contains("reserve") && !text.contains("announce"),
+            "{text}"
+        );
         assert_eq!(acl["default_permission"], "deny");
     }
 }

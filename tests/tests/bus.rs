@@ -48,6 +48,16 @@ async fn announced_decisions_travel_only_on_their_own_family() {
     );
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn reservations_travel_only_on_their_own_families() {
+    let families = audit_the_wire(&["--policy", "reservation"], "reservation").await;
+    assert_eq!(
+        families.keys().copied().collect::<Vec<_>>(),
+        ["cell", "clock", "cmd", "odom", "over", "ready", "reply", "request"],
+        "{families:?}"
+    );
+}
+
 /// Runs the smoke scenario with `flags` on a router of the test's own and
 /// audits everything heard (see the module's documentation); the number
 /// of messages per family.
@@ -153,12 +163,29 @@ async fn audit_the_wire(flags: &[&str], name: &str) -> BTreeMap<&'static str, us
         let family = keys
             .family(key)
             .unwrap_or_else(|| panic!("key outside the table: {key}"));
+        // the launcher's word that the world has ended carries nothing
+        if family == Family::Over {
+            assert!(payload.is_empty(), "{key}: {payload:?}");
+            *families.entry("over").or_default() += 1;
+            continue;
+        }
         let msg = decode(payload).unwrap_or_else(|e| panic!("{key}: payload does not decode: {e}"));
         let name = match (&family, &msg) {
             (Family::Clock, Message::Tick(_)) => "clock",
             (Family::Odometry(_), Message::Odometry(_)) => "odom",
             (Family::Command(_), Message::Command(_)) => "cmd",
             (Family::Cell(_, _, id), Message::Beacon(b)) if b.id.as_str() == id => "cell",
+            (Family::Request(j, id), Message::Request(r))
+                if r.id.as_str() == id && r.junction as usize == *j =>
+            {
+                "request"
+            }
+            (Family::Reply(j, id), Message::Reply(r))
+                if r.id.as_str() == id && r.junction as usize == *j =>
+            {
+                "reply"
+            }
+            (Family::Ready(_), Message::Tick(_)) => "ready",
             (Family::Announce(point, id), Message::Announce(a))
                 if a.id.as_str() == id && a.point as usize == *point && a.order.contains(&a.id) =>
             {
