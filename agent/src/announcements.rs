@@ -38,6 +38,8 @@ pub struct Announcements {
     mode: ClockMode,
     keys: Keys,
     demand: BTreeSet<VehicleId>,
+    /// Every vehicle's length (m): its rear is `s − length_m`.
+    length_m: f64,
     channel: Channel<Announce>,
     /// The latest delivered per (point, sender).
     latest: BTreeMap<(u32, VehicleId), Announce>,
@@ -58,6 +60,7 @@ impl Announcements {
             mode: m.mode,
             keys: Keys::new(&m.prefix),
             demand: m.demand.iter().map(|a| a.id.clone()).collect(),
+            length_m: m.scenario.params.length_m,
             latest: BTreeMap::new(),
             now_k: None,
             rejected: BTreeMap::new(),
@@ -144,9 +147,7 @@ impl Announcements {
     /// The zones of `chain` before which this agent may not give up its
     /// last chance to stop at tick `k`, with the coupled vehicles of
     /// another class whose announcements do not place them and `me` as
-    /// its own decision there does ([`agrees`]). A zone of the chain with
-    /// no decision of its own this tick is listed too, with nobody: there
-    /// is no order to agree on.
+    /// its own decision there does ([`agrees`]).
     pub fn unagreed(
         &self,
         me: &VehicleId,
@@ -159,8 +160,12 @@ impl Announcements {
         let mut out = BTreeMap::new();
         for z in chain {
             let point = &road.points[z.zone];
+            // no order of its own there (it is no candidate yet, or no
+            // order is feasible, where the agent stops anyway): nothing to
+            // agree on. Holding for it held a clean `grid-small` run still
+            // for 78 s: a far zone of a chain, beyond the horizon, never
+            // gets an order until the vehicle moves up.
             let Some((_, d)) = decisions.iter().find(|(dz, _)| dz.zone == z.zone) else {
-                out.insert(z.zone, Vec::new());
                 continue;
             };
             let other_class = |j: &VehicleId| {
@@ -170,11 +175,38 @@ impl Announcements {
                     .and_then(|o| point.member(o.route))
                     .is_some_and(|m| m.class != z.member.class)
             };
+            // Whether `j` decides this zone now, as its beacon shows: the
+            // zone is its next one not yet left, or chained to that. One
+            // that does not has not said anything here yet and can still
+            // stop comfortably before the zone: its silence objects to
+            // nothing (when it comes to decide, it must agree with what
+            // this agent has announced). Counting such silence as "it
+            // goes first" held a clean `grid-small` run still for good: a
+            // vehicle two zones away never announces the farther one.
+            let deciding = |j: &VehicleId| {
+                snapshot.iter().find(|o| &o.id == j).is_some_and(|o| {
+                    let zones = road.zones_on(o.route);
+                    let Some(i) = zones
+                        .iter()
+                        .position(|zz| o.s - self.length_m < zz.member.exit)
+                    else {
+                        return false;
+                    };
+                    zones[i..]
+                        .iter()
+                        .enumerate()
+                        .take_while(|(n, zz)| *n == 0 || zz.chained)
+                        .any(|(_, zz)| zz.zone == z.zone)
+                })
+            };
             let who: Vec<VehicleId> = d
                 .order
                 .iter()
                 .filter(|j| *j != me && other_class(j))
-                .filter(|j| !agrees(&d.order, self.order(z.zone, j, k), me, j))
+                .filter(|j| {
+                    let said = self.order(z.zone, j, k);
+                    (said.is_some() || deciding(j)) && !agrees(&d.order, said, me, j)
+                })
                 .cloned()
                 .collect();
             if !who.is_empty() {

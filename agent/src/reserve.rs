@@ -9,9 +9,15 @@
 //!   a lane's lead vehicle asks): it asks to reach the line
 //!   [`REQUEST_LEAD_S`] after its free approach would, and waits;
 //! - **waiting**: a grant makes it granted; a rejection makes it idle
-//!   again for [`BACKOFF_TICKS`] (AIM's back-off); no reply within
-//!   [`REPLY_TIMEOUT_TICKS`] (the request or its reply lost) and it asks
-//!   again;
+//!   again for [`BACKOFF_TICKS`] (AIM's back-off); no reply within its
+//!   timeout (the request or its reply lost, or late) and it asks again.
+//!   The timeout starts at [`REPLY_TIMEOUT_TICKS`], grows by half a second
+//!   at each miss (up to 4 s) and is set to at least twice the round trip
+//!   at each reply; the arrival it
+//!   asks for is at least twice that round trip after its free approach's.
+//!   With a fixed timeout, a 5-tick delay each way (a reply 12 ticks after
+//!   its request) outlived every request: `cross-paper --delay 5` had no
+//!   vehicle out;
 //! - **granted**: it plans to reach its line no earlier than granted; if
 //!   its free approach can no longer make the line within [`LATE_S`] of
 //!   the grant (held back by the vehicle ahead, or by the shield), the
@@ -36,6 +42,13 @@ use etiquette_common::run::{Manifest, RunRoad};
 use etiquette_common::wire::{self, Message, Reply, Request};
 use etiquette_common::{Params, VehicleId};
 use serde_json::{json, Value};
+
+/// The longest a vehicle waits for a reply (ticks), however often its
+/// requests went unanswered.
+const MAX_TIMEOUT_TICKS: u64 = 40;
+
+/// How much longer (ticks) a vehicle waits for a reply after a timeout.
+const TIMEOUT_STEP_TICKS: u64 = 5;
 
 /// Where the vehicle stands with one passage.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -81,6 +94,11 @@ pub struct Reserver {
     pub passages: Vec<Passage>,
     channel: Channel<Reply>,
     asks: BTreeMap<usize, Ask>,
+    /// Ticks it waits for a reply: [`REPLY_TIMEOUT_TICKS`], doubled at each
+    /// timeout, and at least twice the last round trip measured.
+    timeout_ticks: u64,
+    /// The last round trip measured (ticks from a request to its reply).
+    rtt_ticks: Option<u64>,
     /// What it did.
     pub tally: Tally,
     /// Replies heard, rejected ones included; rejected by cause.
@@ -102,6 +120,8 @@ impl Reserver {
             keys: Keys::new(&m.prefix),
             passages: all.into_iter().nth(route).unwrap_or_default(),
             asks: BTreeMap::new(),
+            timeout_ticks: REPLY_TIMEOUT_TICKS,
+            rtt_ticks: None,
             tally: Tally::default(),
             received: 0,
             rejected: BTreeMap::new(),
@@ -172,6 +192,9 @@ impl Reserver {
             if r.request_k != request_k {
                 continue;
             }
+            let rtt = k.saturating_sub(request_k);
+            self.rtt_ticks = Some(rtt);
+            self.timeout_ticks = REPLY_TIMEOUT_TICKS.max(2 * rtt);
             let next = if r.granted {
                 self.tally.grants += 1;
                 Ask::Granted {
@@ -239,7 +262,13 @@ impl Reserver {
         }
         if let Ask::Waiting { deadline_k, .. } = ask {
             if k >= deadline_k {
+                // the reply may be on its way still: wait a little longer
+                // next time (doubling instead left a vehicle 16 s between
+                // attempts when half the messages were lost, and its
+                // manager's bookings, never confirmed, in the others' way)
                 self.tally.timeouts += 1;
+                self.timeout_ticks =
+                    (self.timeout_ticks + TIMEOUT_STEP_TICKS).min(MAX_TIMEOUT_TICKS);
                 ask = Ask::Idle { next_k: k };
             }
         }
@@ -249,7 +278,9 @@ impl Reserver {
             let first = lead_gap_m.is_none_or(|g| g + p.length_m >= line - s);
             if before && first && k >= next_k && line - s <= horizon_m {
                 let (free_s, free_v) = free();
-                let arrive_s = free_s + REQUEST_LEAD_S;
+                // at least the lead, and twice the round trip last measured
+                let rtt_s = self.rtt_ticks.map_or(0.0, |t| t as f64 * p.tick_s);
+                let arrive_s = free_s + REQUEST_LEAD_S.max(2.0 * rtt_s);
                 let ap = Approach {
                     entry_m: line - s,
                     speed_mps: v.clamp(0.0, p.v_max_mps),
@@ -266,7 +297,7 @@ impl Reserver {
                 self.tally.requests += 1;
                 ask = Ask::Waiting {
                     request_k: k,
-                    deadline_k: k + REPLY_TIMEOUT_TICKS,
+                    deadline_k: k + self.timeout_ticks,
                 };
             }
         }

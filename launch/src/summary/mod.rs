@@ -1,14 +1,28 @@
 //! Merging a run's record into `summary.json`.
+//!
+//! - `agents`: the agents' own records (audits, fault records, counts),
+//!   merged and summed.
+//! - `delays`: each vehicle's delay against its free pace, and the
+//!   delays per route and per driver class.
+//!
+//! This module holds the [`Summary`] and [`summarize`], which merges the
+//! world's report, its events and the agents' records into it.
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use etiquette_common::planner::{free_entry, Approach};
 use etiquette_common::run::{Manifest, RunRoad};
-use etiquette_common::scenario::Arrival;
-use etiquette_common::Params;
 use serde::Serialize;
 use serde_json::{json, Value};
+
+mod agents;
+mod delays;
+
+pub(crate) use agents::is_audit;
+use agents::{decision_times, read_audits};
+pub use agents::{merge_agent_records, AgentCounts};
+use delays::{delay_groups, mean, p95_of};
+pub use delays::{free_pace_delays, route_delays, DelayGroup};
 
 /// The run's summary. Field names are part of the interface.
 #[derive(Debug, Clone, Serialize)]
@@ -179,68 +193,6 @@ fn read_jsonl(path: &Path) -> Result<Vec<Value>, String> {
         .collect()
 }
 
-/// The time (s) a vehicle arriving at `speed_mps` takes at its free pace —
-/// its own energy-optimal approach, entry speed at least `v_c`, no order
-/// delaying it — to bring its front `x_m` (m) along its route.
-fn free_time(x_m: f64, speed_mps: f64, p: &Params) -> f64 {
-    let ap = Approach {
-        entry_m: x_m,
-        speed_mps: speed_mps.clamp(0.0, p.v_max_mps),
-    };
-    free_entry(&ap, p).t_in
-}
-
-/// Each vehicle's delay (s): its recorded zone exit time (`exits`, by id:
-/// the last zone it left) against the time its free pace from its arrival
-/// would have taken its rear out of the last zone on its route; queueing
-/// outside the arm included. Vehicles that never exited, or whose route has
-/// no conflict zone, have none. In demand order.
-pub fn free_pace_delays<'m>(
-    m: &'m Manifest,
-    road: &RunRoad,
-    exits: &BTreeMap<String, f64>,
-) -> Vec<(&'m Arrival, f64)> {
-    let p = m.scenario.params;
-    let mut delays = Vec::new();
-    for a in &m.demand {
-        let Some(&t_exit) = exits.get(a.id.as_str()) else {
-            continue;
-        };
-        let Some(last) = road
-            .zones_on(a.route_index)
-            .iter()
-            .map(|z| z.member.exit)
-            .reduce(f64::max)
-        else {
-            continue;
-        };
-        let free = free_time(last + p.length_m, a.speed_mps, &p);
-        delays.push((a, (t_exit - (a.time_s + free)).max(0.0)));
-    }
-    delays
-}
-
-/// Each vehicle's delay (s) over its whole route: the time its rear left
-/// the network (`done`, by id) against the time its free pace from its
-/// arrival would have taken, queueing outside the arm included. Vehicles
-/// that did not leave have none. In demand order.
-pub fn route_delays<'m>(
-    m: &'m Manifest,
-    road: &RunRoad,
-    done: &BTreeMap<String, f64>,
-) -> Vec<(&'m Arrival, f64)> {
-    let p = m.scenario.params;
-    m.demand
-        .iter()
-        .filter_map(|a| {
-            let t_done = done.get(a.id.as_str())?;
-            let len = road.routes.get(a.route_index)?.path.length();
-            let free = free_time(len + p.length_m, a.speed_mps, &p);
-            Some((a, (t_done - (a.time_s + free)).max(0.0)))
-        })
-        .collect()
-}
-
 /// The strings of a JSON array (none if it is not one).
 fn strings(v: &Value) -> Vec<String> {
     v.as_array()
@@ -252,276 +204,12 @@ fn strings(v: &Value) -> Vec<String> {
         .unwrap_or_default()
 }
 
-/// An agent's decision audit, `agents/<id>.jsonl` (not its fault record;
-/// a file: whatever else is at that path is not an audit).
-pub(crate) fn is_audit(f: &Path) -> bool {
-    f.is_file()
-        && f.extension().is_some_and(|e| e == "jsonl")
-        && f.file_stem()
-            .and_then(|s| s.to_str())
-            .is_some_and(|s| !s.contains('.'))
-}
-
-/// Every agent's decision audit in `agents_dir` (none when it is absent),
-/// by vehicle id, in id order. A line that is not JSON is an error naming
-/// the file.
-fn read_audits(agents_dir: &Path) -> Result<Vec<(String, Vec<Value>)>, String> {
-    let Ok(rd) = std::fs::read_dir(agents_dir) else {
-        return Ok(Vec::new());
-    };
-    let mut files: Vec<_> = rd
-        .filter_map(Result::ok)
-        .map(|e| e.path())
-        .filter(|f| is_audit(f))
-        .collect();
-    files.sort();
-    files
-        .into_iter()
-        .map(|f| {
-            let me = f.file_stem().and_then(|s| s.to_str()).unwrap_or("");
-            Ok((me.to_owned(), read_jsonl(&f)?))
-        })
-        .collect()
-}
-
-/// What the agents recorded besides their decisions: injected faults and
-/// the shield's holds and releases (`agents/<id>.faults.jsonl`, moved into
-/// `events.jsonl` in tick order) and
-/// counts (`agents/<id>.counts.json`: rejected beacons by cause, ticks on
-/// which the shield held the vehicle back).
-#[derive(Debug, Default)]
-pub struct AgentCounts {
-    /// Rejected beacons by cause, over all agents.
-    pub rejected: BTreeMap<String, u64>,
-    /// Ticks on which a shield held a vehicle back, over all agents.
-    pub shield_ticks: u64,
-    /// Faults injected, over all agents.
-    pub faults: u64,
-    /// Beacon-key payloads the agents heard, over all agents.
-    pub received: u64,
-    /// Ticks the agents drove, over all agents.
-    pub agent_ticks: u64,
-    /// Each agent's peak resident memory (kB).
-    pub peak_rss_kb: Vec<u64>,
-    /// Beacon subscriber declarations, over all agents.
-    pub declarations: u64,
-    /// Each agent's most cells watched at once.
-    pub peak_subscriptions: Vec<u64>,
-    /// Every tick's decision time (µs, from odometry to command), over all
-    /// agents.
-    pub decision_us: Vec<u32>,
-    /// The same decisions' CPU time (µs) on the deciding thread, over all
-    /// agents (empty where the agents could not read the clock).
-    pub decision_cpu_us: Vec<u32>,
-    /// The slowest decision: its time (µs), vehicle and tick.
-    pub slowest_decision: Option<(u32, String, u64)>,
-    /// What the agents (and the reservation managers) put on the bus, per
-    /// key family: messages and payload bytes.
-    pub sent: BTreeMap<String, (u64, u64)>,
-    /// Under `--policy reservation`: the agents' requests, grants,
-    /// rejections, missed grants and timeouts, summed.
-    pub reservations: BTreeMap<String, u64>,
-}
-
-/// Adds a counts file's `sent` (per family: messages, bytes) to `into`.
-fn add_sent(into: &mut BTreeMap<String, (u64, u64)>, counts: &Value) {
-    if let Some(o) = counts.get("sent").and_then(Value::as_object) {
-        for (family, t) in o {
-            let tally = into.entry(family.clone()).or_default();
-            tally.0 += t["messages"].as_u64().unwrap_or(0);
-            tally.1 += t["bytes"].as_u64().unwrap_or(0);
-        }
-    }
-}
-
-/// Merges the agents' fault records into `events.jsonl` (once: the merged
-/// files are removed) and sums their counts.
-pub fn merge_agent_records(run_dir: &Path) -> Result<AgentCounts, String> {
-    let dir = run_dir.join("agents");
-    let mut out = AgentCounts::default();
-    let Ok(rd) = std::fs::read_dir(&dir) else {
-        return Ok(out);
-    };
-    let mut files: Vec<_> = rd.filter_map(Result::ok).map(|e| e.path()).collect();
-    files.sort();
-    let mut faults: Vec<Value> = Vec::new();
-    for f in &files {
-        let name = f.file_name().and_then(|n| n.to_str()).unwrap_or("");
-        if name.ends_with(".faults.jsonl") {
-            faults.extend(read_jsonl(f)?);
-        } else if name.ends_with(".counts.json") {
-            let v: Value = serde_json::from_slice(
-                &std::fs::read(f).map_err(|e| format!("{}: {e}", f.display()))?,
-            )
-            .map_err(|e| format!("{}: {e}", f.display()))?;
-            if let Some(o) = v.get("rejected").and_then(Value::as_object) {
-                for (cause, n) in o {
-                    *out.rejected.entry(cause.clone()).or_default() += n.as_u64().unwrap_or(0);
-                }
-            }
-            // announcements (`--policy announce`) rejected, by cause
-            if let Some(o) = v["announcements"]["rejected"].as_object() {
-                for (cause, n) in o {
-                    *out.rejected.entry(format!("announce:{cause}")).or_default() +=
-                        n.as_u64().unwrap_or(0);
-                }
-            }
-            add_sent(&mut out.sent, &v);
-            if let Some(r) = v.get("reservations").and_then(Value::as_object) {
-                for (what, n) in r {
-                    if let Some(n) = n.as_u64() {
-                        *out.reservations.entry(what.clone()).or_default() += n;
-                    }
-                }
-            }
-            let n = |k: &str| v.get(k).and_then(Value::as_u64);
-            out.shield_ticks += n("shield_ticks").unwrap_or(0);
-            out.received += n("received").unwrap_or(0);
-            out.agent_ticks += n("ticks").unwrap_or(0);
-            out.peak_rss_kb.extend(n("peak_rss_kb"));
-            out.declarations += n("declarations").unwrap_or(0);
-            out.peak_subscriptions.extend(n("peak_subscriptions"));
-            let times = |key: &str, into: &mut Vec<u32>| {
-                if let Some(a) = v.get(key).and_then(Value::as_array) {
-                    into.extend(
-                        a.iter()
-                            .filter_map(Value::as_u64)
-                            .map(|us| us.min(u32::MAX as u64) as u32),
-                    );
-                }
-            };
-            times("decision_us", &mut out.decision_us);
-            times("decision_cpu_us", &mut out.decision_cpu_us);
-            let slow = v.get("slowest_decision");
-            let us = slow.and_then(|s| s.get("us")).and_then(Value::as_u64);
-            let k = slow.and_then(|s| s.get("k")).and_then(Value::as_u64);
-            if let (Some(us), Some(k)) = (us, k) {
-                let us = us.min(u32::MAX as u64) as u32;
-                if out
-                    .slowest_decision
-                    .as_ref()
-                    .is_none_or(|(m, _, _)| us > *m)
-                {
-                    let id = name.trim_end_matches(".counts.json").to_string();
-                    out.slowest_decision = Some((us, id, k));
-                }
-            }
-        }
-    }
-    // the reservation managers' traffic (`managers/<j>.json`)
-    if let Ok(rd) = std::fs::read_dir(run_dir.join("managers")) {
-        let mut files: Vec<_> = rd.filter_map(Result::ok).map(|e| e.path()).collect();
-        files.sort();
-        for f in files
-            .iter()
-            .filter(|f| f.extension().is_some_and(|x| x == "json"))
-        {
-            let v: Value = serde_json::from_slice(
-                &std::fs::read(f).map_err(|e| format!("{}: {e}", f.display()))?,
-            )
-            .map_err(|e| format!("{}: {e}", f.display()))?;
-            add_sent(&mut out.sent, &v);
-        }
-    }
-    out.faults = faults
-        .iter()
-        .filter(|e| e.get("event").and_then(Value::as_str) == Some("fault"))
-        .count() as u64;
-    if !faults.is_empty() {
-        faults.sort_by_key(|e| e.get("k").and_then(Value::as_u64).unwrap_or(0));
-        let path = run_dir.join("events.jsonl");
-        let mut text =
-            std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-        for e in &faults {
-            text.push_str(&e.to_string());
-            text.push('\n');
-        }
-        std::fs::write(&path, text).map_err(|e| format!("{}: {e}", path.display()))?;
-    }
-    for f in files.iter().filter(|f| {
-        f.file_name()
-            .and_then(|n| n.to_str())
-            .is_some_and(|n| n.ends_with(".faults.jsonl"))
-    }) {
-        std::fs::remove_file(f).map_err(|e| format!("{}: {e}", f.display()))?;
-    }
-    Ok(out)
-}
-
-/// The tail of the agents' decision times: `decision_ms_p50`, `_p99` and
-/// `_max` over every tick of every agent, the same of their CPU time
-/// (`decision_cpu_ms_…`), and the slowest decision's vehicle and tick
-/// (nothing when no agent decided).
-fn decision_times(counts: &AgentCounts) -> Vec<(String, Value)> {
-    if counts.decision_us.is_empty() {
-        return Vec::new();
-    }
-    let mut out = Vec::new();
-    for (name, times) in [
-        ("decision_ms", &counts.decision_us),
-        ("decision_cpu_ms", &counts.decision_cpu_us),
-    ] {
-        if times.is_empty() {
-            continue;
-        }
-        let mut us = times.clone();
-        us.sort_unstable();
-        // nearest rank, in ms to the µs
-        let ms = |q: f64| us[((us.len() - 1) as f64 * q).round() as usize] as f64 / 1000.0;
-        out.push((format!("{name}_p50"), ms(0.5).into()));
-        out.push((format!("{name}_p99"), ms(0.99).into()));
-        out.push((format!("{name}_max"), ms(1.0).into()));
-    }
-    if let Some((_, id, k)) = &counts.slowest_decision {
-        out.push((
-            "slowest_decision".to_string(),
-            json!({"vehicle": id, "k": k}),
-        ));
-    }
-    out
-}
-
-/// The delays of one group of the vehicles that left: those of one route,
-/// or of one driver class.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct DelayGroup {
-    /// `route` or `drivers`.
-    pub by: String,
-    /// The route's name, or the driver class's (`normal` for a normal ξ).
-    pub name: String,
-    /// Vehicles of the group that left.
-    pub vehicles: usize,
-    /// Their mean delay (s).
-    pub mean_delay_s: f64,
-    /// Its 95th percentile (s).
-    pub p95_delay_s: f64,
-    /// The largest (s).
-    pub max_delay_s: f64,
-}
-
-fn mean(v: &[f64]) -> f64 {
-    if v.is_empty() {
-        0.0
-    } else {
-        v.iter().sum::<f64>() / v.len() as f64
-    }
-}
-
 /// The median (the upper one of an even count) and the largest of `v`;
 /// `None` when empty.
 fn median_and_max(v: &[u64]) -> Option<(u64, u64)> {
     let mut v = v.to_vec();
     v.sort_unstable();
     Some((*v.get(v.len() / 2)?, *v.last()?))
-}
-
-/// The 95th percentile of sorted `v` (nearest rank; 0 when empty).
-fn p95_of(v: &[f64]) -> f64 {
-    if v.is_empty() {
-        0.0
-    } else {
-        v[((v.len() as f64 * 0.95).ceil() as usize).clamp(1, v.len()) - 1]
-    }
 }
 
 /// Merges the world's report, its events and the agents' audits.
@@ -574,30 +262,7 @@ pub fn summarize(
         .iter()
         .map(|d| (str_of(d, "id"), str_of(d, "class")))
         .collect();
-    let mut groups: BTreeMap<(&str, String), Vec<f64>> = BTreeMap::new();
-    for (a, d) in &per_vehicle {
-        groups
-            .entry(("route", a.route.clone()))
-            .or_default()
-            .push(*d);
-        if let Some(c) = classes.get(a.id.as_str()) {
-            groups.entry(("drivers", c.clone())).or_default().push(*d);
-        }
-    }
-    let delay_groups: Vec<DelayGroup> = groups
-        .into_iter()
-        .map(|((by, name), mut v)| {
-            v.sort_by(f64::total_cmp);
-            DelayGroup {
-                by: by.to_owned(),
-                name,
-                vehicles: v.len(),
-                mean_delay_s: mean(&v),
-                p95_delay_s: p95_of(&v),
-                max_delay_s: v.last().copied().unwrap_or(0.0),
-            }
-        })
-        .collect();
+    let delay_groups = delay_groups(&per_vehicle, &classes);
     // Batches: runs of consecutive same-class crossings at each point.
     let class_of = |pt: u64, route: u64| {
         road.points

@@ -1,0 +1,183 @@
+//! The agent's side of the bus: what it subscribes to (the beacon cells it
+//! can see, the world's clock, its odometry, and under the policies that
+//! have them the others' announcements or the managers' replies) and how
+//! it publishes, counting what it puts per key family.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use etiquette_common::keys::Keys;
+use etiquette_common::run::RouteZone;
+use etiquette_common::wire::{self, Message, Odometry};
+use etiquette_common::VehicleId;
+use tokio::sync::mpsc;
+use zenoh::pubsub::Subscriber;
+use zenoh::qos::CongestionControl;
+use zenoh::Session;
+
+use crate::announcements::Announcements;
+use crate::reserve::Reserver;
+use crate::sense::Sensor;
+use crate::AgentError;
+
+/// A zenoh failure, as the agent reports it.
+pub(crate) fn bus<E: std::fmt::Display>(e: E) -> AgentError {
+    AgentError::Bus(e.to_string())
+}
+
+/// What an agent put on the bus, per key family: messages and payload
+/// bytes (zenoh adds its framing and the key to each).
+pub(crate) type Sent = BTreeMap<&'static str, (u64, u64)>;
+
+/// One message on the bus, blocking rather than dropping when congested:
+/// lockstep relies on every beacon and command arriving. Counted in
+/// `sent` by its key's family.
+pub(crate) async fn publish(
+    session: &Session,
+    keys: &Keys,
+    sent: &mut Sent,
+    key: String,
+    msg: &Message,
+) -> Result<(), AgentError> {
+    let payload = wire::encode(msg);
+    let family = keys.family(&key).map_or("other", |f| f.name());
+    let tally = sent.entry(family).or_default();
+    tally.0 += 1;
+    tally.1 += payload.len() as u64;
+    session
+        .put(key, payload)
+        .congestion_control(CongestionControl::Block)
+        .await
+        .map_err(bus)
+}
+
+/// Subscribes the beacon cells `wanted` into `sensor` and drops the
+/// subscriptions in `subs` to any other cell; the number of subscribers it
+/// declared.
+pub(crate) async fn resubscribe(
+    session: &Session,
+    keys: &Keys,
+    sensor: &Arc<Mutex<Sensor>>,
+    subs: &mut BTreeMap<(i64, i64), Subscriber<()>>,
+    wanted: &BTreeSet<(i64, i64)>,
+) -> Result<usize, AgentError> {
+    let mut declared = 0;
+    subs.retain(|c, _| wanted.contains(c));
+    for &(cx, cy) in wanted {
+        if subs.contains_key(&(cx, cy)) {
+            continue;
+        }
+        let sn = Arc::clone(sensor);
+        let sub = session
+            .declare_subscriber(keys.cell(cx, cy))
+            .callback(move |sample| {
+                if let Ok(mut sn) = sn.lock() {
+                    let bytes = sample.payload().to_bytes();
+                    sn.receive(sample.key_expr().as_str(), &bytes, Instant::now());
+                }
+            })
+            .await
+            .map_err(bus)?;
+        subs.insert((cx, cy), sub);
+        declared += 1;
+    }
+    Ok(declared)
+}
+
+/// The world's clock: each tick's start delivers to `sensor` what is due
+/// by then.
+pub(crate) async fn subscribe_clock(
+    session: &Session,
+    keys: &Keys,
+    sensor: &Arc<Mutex<Sensor>>,
+) -> Result<Subscriber<()>, AgentError> {
+    let sn = Arc::clone(sensor);
+    session
+        .declare_subscriber(keys.clock())
+        .callback(move |sample| {
+            if let Ok(Message::Tick(tick)) = wire::decode(&sample.payload().to_bytes()) {
+                if let Ok(mut sn) = sn.lock() {
+                    sn.deliver(tick.k, Instant::now());
+                }
+            }
+        })
+        .await
+        .map_err(bus)
+}
+
+/// Vehicle `me`'s odometry, one message per tick, onto the channel it
+/// returns with the subscriber.
+pub(crate) async fn subscribe_odometry(
+    session: &Session,
+    keys: &Keys,
+    me: &VehicleId,
+) -> Result<(Subscriber<()>, mpsc::UnboundedReceiver<Odometry>), AgentError> {
+    let (otx, orx) = mpsc::unbounded_channel();
+    let sub = session
+        .declare_subscriber(keys.odom(me))
+        .callback(move |sample| {
+            if let Ok(Message::Odometry(o)) = wire::decode(&sample.payload().to_bytes()) {
+                let _ = otx.send(o);
+            }
+        })
+        .await
+        .map_err(bus)?;
+    Ok((sub, orx))
+}
+
+/// The others' announced decisions (`--policy announce`) at every
+/// conflict point of `zones`, into `an`: one subscriber per point.
+pub(crate) async fn subscribe_announcements(
+    session: &Session,
+    keys: &Keys,
+    an: &Arc<Mutex<Announcements>>,
+    zones: &[RouteZone],
+) -> Result<Vec<Subscriber<()>>, AgentError> {
+    let mut subs = Vec::new();
+    let points: BTreeSet<usize> = zones.iter().map(|z| z.zone).collect();
+    for point in points {
+        let an = Arc::clone(an);
+        subs.push(
+            session
+                .declare_subscriber(keys.announce_at(point))
+                .callback(move |sample| {
+                    if let Ok(mut an) = an.lock() {
+                        let bytes = sample.payload().to_bytes();
+                        an.receive(sample.key_expr().as_str(), &bytes, Instant::now());
+                    }
+                })
+                .await
+                .map_err(bus)?,
+        );
+    }
+    Ok(subs)
+}
+
+/// The managers' replies to `me` (`--policy reservation`), from every
+/// junction on its route, into `rs`: one subscriber per junction.
+pub(crate) async fn subscribe_replies(
+    session: &Session,
+    keys: &Keys,
+    rs: &Arc<Mutex<Reserver>>,
+    me: &VehicleId,
+) -> Result<Vec<Subscriber<()>>, AgentError> {
+    let mut subs = Vec::new();
+    let js = rs.lock().map(|rs| rs.junctions()).unwrap_or_default();
+    for j in js {
+        let rs = Arc::clone(rs);
+        subs.push(
+            session
+                .declare_subscriber(keys.reply(j, me))
+                .callback(move |sample| {
+                    if let Ok(mut rs) = rs.lock() {
+                        let bytes = sample.payload().to_bytes();
+                        rs.receive(sample.key_expr().as_str(), &bytes, Instant::now());
+                    }
+                })
+                .await
+                .map_err(bus)?,
+        );
+    }
+    Ok(subs)
+}

@@ -1,0 +1,673 @@
+//! The agent loop, [`run`]: its declarations in order, then one decision
+//! per odometry message (the crate's documentation gives the phases and
+//! why they are safe).
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::fs::File;
+use std::future::Future;
+use std::io::{BufWriter, Write};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use etiquette_common::consensus::{decide_at, Decision, Observed, Policy, COMMIT_WITHIN_S};
+use etiquette_common::keys::{cell_of, cells_within, Keys};
+use etiquette_common::planner::PlanKind;
+use etiquette_common::reservation::PROMISE_ACCEL_MPS2;
+use etiquette_common::run::{ClockMode, RouteZone, RunRoad};
+use etiquette_common::shield;
+use etiquette_common::solver::Method;
+use etiquette_common::turns::{Binding, Turns, BIND_MARK_M};
+use etiquette_common::wire::{Announce, Beacon, Command, Message};
+use etiquette_common::{Params, VehicleId};
+use serde_json::json;
+use zenoh::pubsub::Subscriber;
+use zenoh::Session;
+
+use crate::announcements::Announcements;
+use crate::bus::{self, bus, publish, resubscribe, Sent};
+use crate::chain::{next_chain, ordered_plan};
+use crate::sense::Sensor;
+use crate::{guard, record, reserve, usage, AgentConfig, AgentError};
+
+/// The plan being tracked, anchored where and when it was made.
+#[derive(Debug)]
+struct Tracked {
+    /// Route distance (m) and time (s) of the snapshot it was planned from.
+    s0: f64,
+    t0: f64,
+    /// Its entry time (s), absolute.
+    t_in_abs: f64,
+    /// Its motion, relative to `(s0, t0)`.
+    trajectory: etiquette_common::trajectory::Trajectory,
+    /// The orders it belongs to, per zone of the chain.
+    orders: Vec<(usize, Vec<VehicleId>)>,
+}
+
+/// Ticks without any delivered beacon (one's own echo included) after
+/// which an agent counts itself blind and the shield forbids committing.
+const BLIND_TICKS: u64 = 10;
+
+/// Oldest beacon (ticks) the consensus still uses, carried forward at its
+/// speed; older ones count only for the shield. So with every beacon more
+/// than 10 ticks late nobody couples, and the run's agreement is not
+/// measured (the verdict says so). Measured at 30 (cross-paper seed 1,
+/// `--delay 12`): the agents do couple, on snapshots of different ages
+/// (their own fresh, the others' 12 ticks old), and disagree — pairwise
+/// 0.964 with 122 episodes, commit agreement 0.54 — and throughput fell
+/// from 763 to 309 veh/h (36 of 77 left), decisions p99 4.99 → 107 ms.
+const CONSENSUS_MAX_AGE: u64 = 10;
+
+/// Ticks a realtime command may lag behind the tick it was computed for.
+const REALTIME_LAG_TICKS: u64 = 3;
+
+/// Speed recovery after a zone: gain (1/s) on the speed error and the
+/// largest acceleration (m/s²) it asks for (gentle, below `a_max`).
+const RECOVER_GAIN: f64 = 0.5;
+const RECOVER_ACCEL: f64 = 1.5;
+
+/// An entry speed (m/s) below which a plan that is due now is a crawl, not
+/// a crossing: see "pulling away from the line" in [`run`].
+const CRAWL_MPS: f64 = 0.5;
+
+/// Ticks of a standoff of staleness (a vehicle at a zone ahead unproven
+/// only for the age of its beacon) after which a slow vehicle creeps up to
+/// its line's binding mark, to be bound by its turn there
+/// ([`etiquette_common::turns`]).
+const STALE_TICKS: u64 = 5;
+
+/// Seconds at rest after which a driver gives up its private slack and
+/// decides with the population's mean ξ, as every other agent already
+/// assumes for it. Two defensive drivers who each think the other goes
+/// first would otherwise both wait at their lines until the max-wait rule
+/// (120 s); two aggressive ones are kept apart by the shield but wait the
+/// same. Each agent knows its own time at rest exactly, and the others
+/// need not know it: they never used its private ξ.
+const PRIVATE_XI_AT_REST_S: f64 = 3.0;
+
+/// Below this speed (m/s) a vehicle counts as at rest for
+/// [`PRIVATE_XI_AT_REST_S`]: a vehicle waiting on a plan creeps at µm/s.
+const AT_REST_MPS: f64 = 0.05;
+
+/// How hard (m/s²) a vehicle creeps up to its binding mark.
+const CREEP_ACCEL: f64 = 0.5;
+
+/// Tracking gains: position (1/s²) and speed (1/s) errors to acceleration.
+const KP: f64 = 1.0;
+const KV: f64 = 2.0;
+
+/// Runs one agent until its vehicle is done or `shutdown` resolves.
+pub async fn run(
+    cfg: AgentConfig,
+    session: Session,
+    shutdown: impl Future<Output = ()>,
+) -> Result<(), AgentError> {
+    let m = &cfg.manifest;
+    let keys = Keys::new(&m.prefix);
+    let me = cfg.id.clone();
+    let arrival = m
+        .demand
+        .iter()
+        .find(|a| a.id == me)
+        .ok_or_else(|| AgentError::UnknownVehicle(me.to_string()))?;
+    let road = RunRoad::new(&m.scenario).map_err(AgentError::Road)?;
+    let route = arrival.route_index;
+    let path = road
+        .routes
+        .get(route)
+        .ok_or_else(|| AgentError::Road(format!("no route {route}")))?
+        .path
+        .clone();
+    let p: Params = m.scenario.params;
+    let sensing = m.scenario.sensing;
+    let drivers = &m.scenario.drivers;
+    let others_xi = drivers.mean_xi(p.xi);
+    let my_zones: Vec<RouteZone> = road.zones_on(route).to_vec();
+    // The speed it cruises at when nothing holds it back: its arrival
+    // speed, at least the crossing speed.
+    let v_des = arrival.speed_mps.clamp(p.v_cross_mps, p.v_max_mps);
+    tracing::info!(id = %me, route, seed = m.seed, "agent starting");
+
+    // 1. Beacon subscriptions: the zone-centred cells are fixed for the run.
+    let sensor = Arc::new(Mutex::new(Sensor::new(me.clone(), m, road.routes.clone())));
+    let mut fixed_cells: BTreeSet<(i64, i64)> = BTreeSet::new();
+    for z in &my_zones {
+        let pt = &road.points[z.zone];
+        fixed_cells.extend(cells_within(pt.x, pt.y, sensing.horizon_m, sensing.cell_m));
+    }
+    let mut subs: BTreeMap<(i64, i64), Subscriber<()>> = BTreeMap::new();
+    let start = path.pose_at(0.0).position;
+    let mut wanted = fixed_cells.clone();
+    wanted.extend(cells_within(
+        start.x,
+        start.y,
+        sensing.radius_m,
+        sensing.cell_m,
+    ));
+    // subscriber declarations so far, and the most cells watched at once
+    let mut declarations = resubscribe(&session, &keys, &sensor, &mut subs, &wanted).await?;
+    let mut peak_subscriptions = subs.len();
+
+    // The world's clock, so that beacons stamped far from now can be told
+    // apart even before this vehicle's first odometry, and so that what is
+    // due is delivered (and the held queue stays short) while the vehicle
+    // still queues outside the network. Delivery is a function of the tick
+    // alone, so delivering here and again at the odometry is the same.
+    let _clock_sub = bus::subscribe_clock(&session, &keys, &sensor).await?;
+    // 2. Odometry.
+    let (_odom_sub, mut orx) = bus::subscribe_odometry(&session, &keys, &me).await?;
+    // Under `--policy announce`, the others' decisions at this route's
+    // zones; under every other policy nothing of the kind is subscribed.
+    let announced = (m.policy == Policy::Announce)
+        .then(|| Arc::new(Mutex::new(Announcements::new(me.clone(), m))));
+    let _announce_subs = match &announced {
+        Some(an) => bus::subscribe_announcements(&session, &keys, an, &my_zones).await?,
+        None => Vec::new(),
+    };
+    // Under `--policy reservation`, its reservations and the managers'
+    // replies to it.
+    let reserver = (m.policy == Policy::Reservation).then(|| {
+        Arc::new(Mutex::new(reserve::Reserver::new(
+            me.clone(),
+            m,
+            &road,
+            route,
+        )))
+    });
+    let _reply_subs = match &reserver {
+        Some(rs) => bus::subscribe_replies(&session, &keys, rs, &me).await?,
+        None => Vec::new(),
+    };
+    // 3. The audit files, before the token: an agent that cannot keep
+    // its audit never takes the road (it exits, and its vehicle enters
+    // lost).
+    std::fs::create_dir_all(cfg.run_dir.join("agents"))?;
+    let mut audit = BufWriter::new(File::create(
+        cfg.run_dir.join("agents").join(format!("{me}.jsonl")),
+    )?);
+    // Per zone: the last order logged and whether this vehicle was
+    // committed in it; the zones where its commit was logged.
+    let mut last_logged: BTreeMap<usize, (Vec<VehicleId>, bool)> = BTreeMap::new();
+    let mut committed_logged: BTreeSet<usize> = BTreeSet::new();
+    let mut faults_out = BufWriter::new(File::create(
+        cfg.run_dir
+            .join("agents")
+            .join(format!("{me}.faults.jsonl")),
+    )?);
+    // 4. Liveliness last: the world inserts the vehicle once it sees this.
+    let _token = session
+        .liveliness()
+        .declare_token(keys.alive(&me))
+        .await
+        .map_err(bus)?;
+
+    let mut shield_ticks: u64 = 0;
+    let mut ticks: u64 = 0;
+    // each tick's decision time (µs): wall, and this thread's CPU; and
+    // the slowest one's tick
+    let mut decision_us: Vec<u32> = Vec::new();
+    let mut decision_cpu_us: Vec<u32> = Vec::new();
+    let mut slowest: Option<(u64, u32)> = None;
+    // whether the shield held the vehicle back on the last tick
+    let mut held_back = false;
+    let mut own_last: Option<Beacon> = None;
+    let turns = Turns::new(&road);
+    let mut binding = Binding::default();
+    // consecutive ticks on which the shield found a standoff of staleness
+    let mut stale_for: u64 = 0;
+    // consecutive ticks at rest
+    let mut at_rest_ticks: u64 = 0;
+    let guard = guard::Shield {
+        me: &me,
+        road: &road,
+        turns: &turns,
+        lag: match m.mode {
+            ClockMode::Lockstep => 1,
+            ClockMode::Realtime => REALTIME_LAG_TICKS,
+        },
+        p: &p,
+    };
+    let mut plan: Option<Tracked> = None;
+    let mut sent = Sent::new();
+    let dt = p.tick_s;
+    let mut shutdown = std::pin::pin!(shutdown);
+    loop {
+        let odom = tokio::select! {
+            o = orx.recv() => match o { Some(o) => o, None => break },
+            _ = &mut shutdown => break,
+        };
+        if odom.done {
+            break;
+        }
+        // a decision's time: from its odometry to its command
+        let began = Instant::now();
+        let cpu_began = usage::thread_cpu_us();
+        let k = odom.k;
+        let t = k as f64 * dt;
+        ticks += 1;
+        // 1. what was heard up to now; the snapshot of k − 1, own
+        // published state included
+        let (known, blind) = {
+            let mut sn = sensor
+                .lock()
+                .map_err(|_| AgentError::Bus("sensor poisoned".into()))?;
+            sn.deliver(k, Instant::now());
+            record::write_faults(&mut faults_out, k, t, sn.take_faults())?;
+            (sn.known(k), sn.blind(k, BLIND_TICKS))
+        };
+        if let Some(an) = &announced {
+            let mut an = an
+                .lock()
+                .map_err(|_| AgentError::Bus("announcements poisoned".into()))?;
+            an.deliver(k, Instant::now());
+            record::write_faults(&mut faults_out, k, t, an.take_faults())?;
+        }
+        if let Some(rs) = &reserver {
+            let mut rs = rs
+                .lock()
+                .map_err(|_| AgentError::Bus("reservations poisoned".into()))?;
+            rs.deliver(k, Instant::now());
+            record::write_faults(&mut faults_out, k, t, rs.take_log())?;
+        }
+        let t0 = (k - 1) as f64 * dt;
+        at_rest_ticks = if odom.v < AT_REST_MPS {
+            at_rest_ticks + 1
+        } else {
+            0
+        };
+        let own_xi = if at_rest_ticks as f64 * dt >= PRIVATE_XI_AT_REST_S {
+            others_xi
+        } else {
+            cfg.xi
+        };
+        // the slack it gives each: its own private ξ, the population's mean
+        // for the others, and the impatience all compute alike
+        let slack = |xi: f64, entered_at: f64| drivers.slack(xi, entered_at, t0);
+        let snapshot: Vec<Observed> = known
+            .iter()
+            .filter(|kn| kn.age <= CONSENSUS_MAX_AGE)
+            .map(|kn| Observed {
+                id: kn.beacon.id.clone(),
+                route: kn.beacon.route as usize,
+                // a stale beacon is carried forward at its speed
+                s: kn.beacon.s + kn.beacon.v * kn.age as f64 * dt,
+                v: kn.beacon.v,
+                entered_at: kn.beacon.entered_at,
+                hazard: kn.beacon.hazard,
+                xi: slack(others_xi, kn.beacon.entered_at),
+            })
+            .chain(own_last.iter().filter(|b| b.k + 1 == k).map(|b| Observed {
+                id: b.id.clone(),
+                route: b.route as usize,
+                s: b.s,
+                v: b.v,
+                entered_at: b.entered_at,
+                hazard: false,
+                xi: slack(own_xi, b.entered_at),
+            }))
+            .collect();
+        let have_self = own_last.as_ref().is_some_and(|b| b.k + 1 == k);
+        // a standoff of staleness has lasted: creep up to be bound
+        let to_bind = stale_for >= STALE_TICKS;
+        // 2. decide at the next zone not yet left and at the zones chained
+        // to it
+        let (next, chain) = next_chain(&my_zones, odom.s, odom.v, &p);
+        // The decision at a zone, from this tick's snapshot; the runner-up
+        // is for the audit alone (it never decides), computed below only
+        // for the lines written.
+        let decide = |z: &RouteZone, runner_up: bool| {
+            decide_at(
+                &me,
+                t0,
+                &snapshot,
+                &road.points[z.zone],
+                sensing.horizon_m,
+                &p,
+                m.policy,
+                runner_up,
+                Method::Dp,
+            )
+        };
+        // under `--policy reservation`: the standing with the managers,
+        // from its own published state, and the request to send
+        let (standing, request) = match (&reserver, own_last.as_ref().filter(|b| b.k + 1 == k)) {
+            (Some(rs), Some(own)) => {
+                let mut rs = rs
+                    .lock()
+                    .map_err(|_| AgentError::Bus("reservations poisoned".into()))?;
+                let lead = odom.lead.map(|l| l.gap_m);
+                rs.step(k, t0, own.s, own.v, &p, sensing.horizon_m, lead)
+            }
+            _ => (reserve::Standing::default(), None),
+        };
+        // (no agent orders anything under reservation: the managers do)
+        let decisions: Vec<(RouteZone, Decision)> = if have_self && reserver.is_none() {
+            chain
+                .iter()
+                .filter_map(|z| decide(z, false).map(|d| (*z, d)))
+                .collect()
+        } else {
+            Vec::new()
+        };
+        // The head's plan: under `--policy reservation` the grant's, under
+        // every other policy the orders' at the whole chain.
+        let granted_head = match (&reserver, chain.first(), &own_last) {
+            (Some(rs), Some(h), Some(own)) => rs.lock().ok().and_then(|rs| {
+                reserve::granted_plan(&standing, &rs.passages, h, own, t0, &road, &p)
+            }),
+            _ => None,
+        };
+        let head = if reserver.is_some() {
+            granted_head
+        } else {
+            ordered_plan(chain, &decisions, own_last.as_ref(), &road, &p)
+        };
+        let orders: Vec<(usize, Vec<VehicleId>)> = decisions
+            .iter()
+            .map(|(z, d)| (z.zone, d.order.clone()))
+            .collect();
+        if let (Some((hplan, need, _, _)), Some(own)) = (&head, &own_last) {
+            // Keep the current plan while the orders are unchanged, the new
+            // plan would only enter later, and the current one still enters
+            // no earlier than the orders require. Re-planning every tick
+            // from rest would restart the energy-optimal start (zero initial
+            // acceleration) forever and never move. Others predict our exit
+            // from the new, later plan, so keeping the earlier one is safe
+            // for those behind us; it still respects those ahead.
+            // Inside the zone the fresh plan always wins: it holds speed or
+            // speeds up to v_c, where a kept approach plan would go on at
+            // whatever entry speed it was made with (a crawl, for one made
+            // from rest at the line).
+            let keep = hplan.kind != PlanKind::InZone
+                && plan.as_ref().is_some_and(|old| {
+                    old.orders == orders
+                        && hplan.t_in + t0 >= old.t_in_abs - 1e-9
+                        && old.t_in_abs >= need + t0 - 1e-9
+                });
+            if !keep {
+                plan = Some(Tracked {
+                    s0: own.s,
+                    t0,
+                    t_in_abs: hplan.t_in + t0,
+                    trajectory: hplan.trajectory(),
+                    orders: orders.clone(),
+                });
+            }
+        }
+        for (z, d) in &decisions {
+            let key = (d.order.clone(), d.me_committed);
+            // A commit is claimed (and judged by the summary) once the
+            // vehicle is committed at the zone and no later zone of its
+            // chain still holds it back: before that, the order of a later
+            // zone can still make it wait, and the claim would not hold.
+            let held = head.as_ref().is_none_or(|h| h.3);
+            let first_commit = d.me_committed && !held && !committed_logged.contains(&z.zone);
+            if last_logged.get(&z.zone) != Some(&key) || first_commit {
+                // the margin of this decision: the runner-up's cost, from
+                // the same snapshot (one solve more, on a logged line only)
+                let runner_up_cost = decide(z, true).and_then(|r| r.runner_up_cost);
+                record::write_decision(
+                    &mut audit,
+                    k,
+                    t,
+                    t0,
+                    z.zone,
+                    d,
+                    runner_up_cost,
+                    first_commit,
+                    &snapshot,
+                )?;
+                if first_commit {
+                    committed_logged.insert(z.zone);
+                }
+                last_logged.insert(z.zone, key);
+            }
+        }
+        // 3. command: track the plan, within the guards
+        // Back to its own pace after a zone: the model's free approach
+        // keeps whatever speed the vehicle left the last zone with (it has
+        // no hurry term), which on a long road would crawl on at the
+        // crossing speed. So once past a zone, and while no order delays
+        // it and it is not inside the next, it accelerates gently back
+        // towards its arrival speed (at least v_c).
+        let recover = ((v_des - odom.v) * RECOVER_GAIN).clamp(0.0, RECOVER_ACCEL);
+        let past_one = next.map_or(!my_zones.is_empty(), |i| i > 0);
+        let mut u = match (&plan, chain.first()) {
+            (Some(tr), Some(h)) => {
+                let want = tr.trajectory.at(t - tr.t0);
+                let track = want.a + KP * (tr.s0 + want.s - odom.s) + KV * (want.v - odom.v);
+                let free = head.as_ref().is_some_and(|h| !h.2);
+                if past_one && free && odom.s < h.member.entry {
+                    track.max(recover)
+                } else {
+                    track
+                }
+            }
+            // past every conflict zone
+            (_, None) => recover,
+            // no plan yet: the first tick, or the next zone still beyond
+            // the horizon. Its own pace: holding speed instead left a
+            // vehicle that had stopped in a queue there at rest for good
+            // once the queue ahead had gone.
+            (None, Some(_)) => recover,
+        };
+        if let Some(h) = chain.first() {
+            let x = h.member.line.min(h.member.entry) - odom.s;
+            // (beyond the horizon there is no order to have: the vehicle
+            // goes on at its own pace; braking for "no order" there held a
+            // vehicle at rest out of reach of its first zone for good)
+            let in_reach = h.member.at - odom.s <= sensing.horizon_m;
+            if head.is_none() && have_self && in_reach {
+                // no feasible order: stop before the zone if we still can,
+                // where the shield would hold it (the standoff, or else
+                // where it can still be proven stoppable, or else the line)
+                let stop = odom.v * odom.v / (2.0 * p.b_max_mps2);
+                let back = [
+                    shield::STANDOFF_M,
+                    shield::PROVABLE_REST_M,
+                    shield::STOP_MARGIN_M,
+                ]
+                .into_iter()
+                .map(|b| x - b)
+                .find(|&xb| xb > stop);
+                if let Some(xb) = back {
+                    u = u.min(-(odom.v * odom.v) / (2.0 * xb.max(0.1)));
+                }
+            }
+            // Pulling away from the line: from rest within centimetres of it
+            // the fastest reachable entry speed is all but 0, and so is the
+            // crossing speed of the plan (one crossed a zone at 7e-8 m/s,
+            // alone on the road, for good). A vehicle the orders let go now
+            // pulls away gently instead; the others, who predicted that
+            // crawl, only see it out sooner, and the shield below still
+            // guards every zone.
+            if let Some((hp, _, _, false)) = &head {
+                if x <= shield::PROVABLE_REST_M && hp.t_in <= p.tick_s && hp.v_in < CRAWL_MPS {
+                    u = u.max(RECOVER_ACCEL);
+                }
+            }
+            // Parking: a vehicle that is not about to enter its next zone
+            // rests no nearer its stop line than `PROVABLE_REST_M`, where the
+            // others can still prove it stoppable. Creeping on into that
+            // band on a slow plan, while the shield happened to allow it,
+            // left two vehicles of different classes at rest within a few
+            // centimetres of their lines of one merge, neither provable to
+            // the other: held for good.
+            let going = decisions.first().is_some_and(|(_, d)| d.me_committed)
+                || (head.is_some()
+                    && plan
+                        .as_ref()
+                        .is_some_and(|tr| tr.t_in_abs - t <= COMMIT_WITHIN_S));
+
+            // A standoff of staleness: creep up to the binding mark, to be
+            // bound by its turn there (the parking hold below stops it
+            // at the mark, the shield after it at every line).
+            if to_bind && !going && x > BIND_MARK_M + 0.05 {
+                u = u.max(CREEP_ACCEL);
+            }
+            if x > 0.0 && !going {
+                // (one that chose to be bound parks at its mark instead)
+                let rest = if to_bind {
+                    BIND_MARK_M
+                } else {
+                    shield::PROVABLE_REST_M
+                };
+                let back = x - (rest - shield::STOP_MARGIN_M);
+                if let Some(parked) = shield::hold(back, odom.v, u, &p) {
+                    u = u.min(parked);
+                }
+            }
+        }
+        // the shield, at every zone still ahead: give up the last chance to
+        // stop before its line only when every vehicle of another class
+        // there is proven out or proven stoppable — and, where it has
+        // waited at that line, only in its turn
+        binding.publish(k, odom.s, &my_zones);
+        let ahead = next.map_or(&[][..], |i| &my_zones[i..]);
+        let to_mark = to_bind && odom.v < CRAWL_MPS;
+        // under `--policy announce`: where the others have not said the
+        // order this agent holds, it keeps its chance to stop
+        // (under `--policy reservation`, where it holds no grant)
+        let unagreed = match (&announced, &reserver) {
+            (Some(an), _) => an
+                .lock()
+                .map_err(|_| AgentError::Bus("announcements poisoned".into()))?
+                .unagreed(&me, k, chain, &decisions, &snapshot, &road),
+            (None, Some(rs)) => rs
+                .lock()
+                .map_err(|_| AgentError::Bus("reservations poisoned".into()))?
+                .withheld(&standing, chain),
+            (None, None) => BTreeMap::new(),
+        };
+        // a granted vehicle past its line keeps its promise: at least the
+        // promised acceleration until it crosses at v_c
+        if let Some(rs) = &reserver {
+            let keeping = rs
+                .lock()
+                .is_ok_and(|rs| rs.keeping_promise(&standing, odom.s));
+            if keeping && odom.v < p.v_cross_mps {
+                u = u.max(PROMISE_ACCEL_MPS2);
+            }
+        }
+        let shielded = guard.apply(
+            k, &odom, u, ahead, &known, blind, &binding, to_mark, &unagreed,
+        );
+        stale_for = if shielded.stale { stale_for + 1 } else { 0 };
+        u = shielded.u;
+        let holds = shielded.holds;
+        let holding = !holds.is_empty();
+        if let (false, Some(h)) = (held_back, holds.first()) {
+            // what the shield did, where, and about whom
+            writeln!(
+                faults_out,
+                "{}",
+                json!({"k": k, "t": t, "event": "shield", "action": "hold",
+                       "id": me, "point": h.zone, "blind": blind, "unproven": h.unproven,
+                       "out_of_turn": h.out_of_turn, "unagreed": h.unagreed})
+            )?;
+        }
+        if holding {
+            shield_ticks += 1;
+        }
+        if held_back && !holding {
+            writeln!(
+                faults_out,
+                "{}",
+                json!({"k": k, "t": t, "event": "shield", "action": "release", "id": me})
+            )?;
+        }
+        held_back = holding;
+        u = u.min(guard::follow_guard(&odom, u, &p));
+        let u = u.clamp(-p.b_max_mps2, p.a_max_mps2);
+        // 4. beacon, then command
+        let pose = path.pose_at(odom.s);
+        let beacon = Beacon {
+            id: me.clone(),
+            k,
+            route: route as u32,
+            s: odom.s,
+            v: odom.v,
+            a: odom.a,
+            x: pose.position.x,
+            y: pose.position.y,
+            heading: pose.heading,
+            length: p.length_m,
+            entered_at: arrival.time_s,
+            hazard: false,
+        };
+        // the decisions said out loud (`--policy announce` only), before
+        // the beacon: each reaches the others before the next odometry
+        if announced.is_some() {
+            for (z, d) in &decisions {
+                let said = Announce {
+                    id: me.clone(),
+                    k,
+                    point: z.zone as u32,
+                    order: d.order.clone(),
+                };
+                let key = keys.announce(z.zone, &me);
+                publish(&session, &keys, &mut sent, key, &Message::Announce(said)).await?;
+            }
+        }
+        // the request (`--policy reservation` only), before the beacon: it
+        // reaches the manager before the clock of the next tick
+        if let Some(req) = request {
+            let key = keys.request(req.junction as usize, &me);
+            publish(&session, &keys, &mut sent, key, &Message::Request(req)).await?;
+        }
+        let (cx, cy) = cell_of(pose.position.x, pose.position.y, sensing.cell_m);
+        let key = keys.beacon(cx, cy, &me);
+        publish(
+            &session,
+            &keys,
+            &mut sent,
+            key,
+            &Message::Beacon(beacon.clone()),
+        )
+        .await?;
+        let command = Message::Command(Command { k, accel: u });
+        publish(&session, &keys, &mut sent, keys.cmd(&me), &command).await?;
+        // the CPU clock's window inside the wall clock's
+        let cpu_ended = usage::thread_cpu_us();
+        let took = u32::try_from(began.elapsed().as_micros()).unwrap_or(u32::MAX);
+        if let (Some(a), Some(b)) = (cpu_began, cpu_ended) {
+            decision_cpu_us.push(u32::try_from(b.saturating_sub(a)).unwrap_or(u32::MAX));
+        }
+        if slowest.is_none_or(|(_, us)| took > us) {
+            slowest = Some((k, took));
+        }
+        decision_us.push(took);
+        own_last = Some(beacon);
+        // keep the disc around the vehicle subscribed as it moves
+        let mut wanted = fixed_cells.clone();
+        wanted.extend(cells_within(
+            pose.position.x,
+            pose.position.y,
+            sensing.radius_m,
+            sensing.cell_m,
+        ));
+        if wanted.len() != subs.len() || !wanted.iter().all(|c| subs.contains_key(c)) {
+            declarations += resubscribe(&session, &keys, &sensor, &mut subs, &wanted).await?;
+            peak_subscriptions = peak_subscriptions.max(subs.len());
+        }
+    }
+    audit.flush()?;
+    faults_out.flush()?;
+    let counts = record::Counts {
+        shield_ticks,
+        ticks,
+        declarations,
+        peak_subscriptions,
+        decision_us,
+        decision_cpu_us,
+        slowest,
+        sent,
+    };
+    record::write_counts(
+        &cfg.run_dir.join("agents").join(format!("{me}.counts.json")),
+        &counts,
+        &sensor,
+        announced.as_deref(),
+        reserver.as_deref(),
+    )?;
+    Ok(())
+}
