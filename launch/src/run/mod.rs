@@ -432,6 +432,7 @@ pub async fn run(
     let mut peak_queued = 0usize;
     let mut shutdown = std::pin::pin!(shutdown);
     let spawn_lead_s = agent_ready_lead_s(&manifest) + SPAWN_MARGIN_S;
+    let end_s = scenario.end_s();
     // the agents the world will want up, a margin early: the same rule
     let spawn_due = |t: f64,
                      queues: &[VecDeque<usize>],
@@ -439,6 +440,13 @@ pub async fn run(
                      spawned: &mut [bool],
                      spawned_count: &mut usize|
      -> Result<(), RunError> {
+        // The world's last tick releases every vehicle still queued: an
+        // agent spawned on it would never hear its release (one was,
+        // 0.1 s after the world was done, and was killed as "did not
+        // exit": a process failure in a sweep cell).
+        if t >= end_s - 1e-9 {
+            return Ok(());
+        }
         for q in queues {
             for (ahead, &i) in q.iter().enumerate().take(AGENTS_QUEUED_PER_LANE) {
                 if spawned[i] || !mine[i] || !agent_wanted(demand[i].time_s, ahead, t, spawn_lead_s)
