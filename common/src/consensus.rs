@@ -85,11 +85,6 @@ impl Policy {
             Self::Reservation => "reservation",
         }
     }
-
-    /// Whether any decision crosses the wire under this policy.
-    pub fn communicates(self) -> bool {
-        matches!(self, Self::Announce | Self::Reservation)
-    }
 }
 
 /// A vehicle as observed in a snapshot.
