@@ -335,7 +335,10 @@ pub async fn run(
                     .lock()
                     .map_err(|_| AgentError::Bus("reservations poisoned".into()))?;
                 let lead = odom.lead.map(|l| l.gap_m);
-                rs.step(k, t0, own.s, own.v, &p, sensing.horizon_m, lead)
+                let stepped = rs.step(k, t0, own.s, own.v, &p, sensing.horizon_m, lead);
+                // its missed grants, timeouts and releases of this tick
+                record::write_faults(&mut faults_out, k, t, rs.take_log())?;
+                stepped
             }
             _ => (reserve::Standing::default(), None),
         };

@@ -27,6 +27,11 @@
 //! there. Replies come through the run's fault model ([`Channel`]), on the
 //! link from the manager, stamped with the manager's tick: in lockstep one
 //! stamped `k` is due at `k + 1 + delay`.
+//!
+//! Its record: a `reservation` event (junction, `request_k`) for each grant,
+//! rejection, missed grant and timeout, and a `released` one when it is out
+//! of a junction it held a grant for: the vehicle's side of the run's
+//! agreement with the managers' grants.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::Instant;
@@ -57,8 +62,13 @@ enum Ask {
     Idle { next_k: u64 },
     /// Asked at `request_k`; asks again at `deadline_k` without a reply.
     Waiting { request_k: u64, deadline_k: u64 },
-    /// Booked to reach the line at `arrive_s`, at `speed_mps`.
-    Granted { arrive_s: f64, speed_mps: f64 },
+    /// Booked, by its request of `request_k`, to reach the line at
+    /// `arrive_s`, at `speed_mps`.
+    Granted {
+        request_k: u64,
+        arrive_s: f64,
+        speed_mps: f64,
+    },
 }
 
 /// What the vehicle did with its reservations, for its counts.
@@ -106,6 +116,8 @@ pub struct Reserver {
     /// Rejected replies by cause.
     pub rejected: BTreeMap<String, u64>,
     logged: BTreeSet<String>,
+    /// The passages it left holding a grant (each logged once).
+    released: BTreeSet<usize>,
     /// Records for the run's events, not yet written out.
     pub log: Vec<Value>,
 }
@@ -126,6 +138,7 @@ impl Reserver {
             received: 0,
             rejected: BTreeMap::new(),
             logged: BTreeSet::new(),
+            released: BTreeSet::new(),
             log: Vec::new(),
         }
     }
@@ -173,6 +186,25 @@ impl Reserver {
         out
     }
 
+    /// Logs, once each, the grants of the passages before `current` (all
+    /// of them when it is past every one): the vehicle is out of those,
+    /// and holds nothing there any more.
+    fn release_before(&mut self, current: Option<usize>) {
+        for (&i, ask) in &self.asks {
+            let Ask::Granted { request_k, .. } = *ask else {
+                continue;
+            };
+            if current.is_some_and(|c| i >= c) || !self.released.insert(i) {
+                continue;
+            }
+            self.log.push(json!({
+                "event": "reservation", "id": self.me,
+                "junction": self.passages.get(i).map(|ps| ps.junction),
+                "action": "released", "request_k": request_k,
+            }));
+        }
+    }
+
     /// Takes the replies due by tick `k`.
     pub fn deliver(&mut self, k: u64, now: Instant) {
         let mut due = self.channel.due(k, now);
@@ -198,6 +230,7 @@ impl Reserver {
             let next = if r.granted {
                 self.tally.grants += 1;
                 Ask::Granted {
+                    request_k: r.request_k,
                     arrive_s: r.arrive_s,
                     speed_mps: r.speed_mps,
                 }
@@ -231,7 +264,9 @@ impl Reserver {
         horizon_m: f64,
         lead_gap_m: Option<f64>,
     ) -> (Standing, Option<Request>) {
-        let Some(i) = self.passages.iter().position(|ps| s - p.length_m < ps.exit) else {
+        let current = self.passages.iter().position(|ps| s - p.length_m < ps.exit);
+        self.release_before(current);
+        let Some(i) = current else {
             return (Standing::default(), None);
         };
         let ps = &self.passages[i];
@@ -250,23 +285,39 @@ impl Reserver {
             let f = free_entry(&ap, p);
             (t0 + f.t_in, v.max(f.v_lo).min(p.v_max_mps))
         };
-        if let (Ask::Granted { arrive_s, .. }, true) = (ask, before) {
+        if let (
+            Ask::Granted {
+                request_k,
+                arrive_s,
+                ..
+            },
+            true,
+        ) = (ask, before)
+        {
             if free().0 > arrive_s + LATE_S {
                 self.tally.missed += 1;
                 self.log.push(json!({
                     "event": "reservation", "id": self.me, "junction": junction,
-                    "action": "missed", "arrive_s": arrive_s,
+                    "action": "missed", "request_k": request_k, "arrive_s": arrive_s,
                 }));
                 ask = Ask::Idle { next_k: k };
             }
         }
-        if let Ask::Waiting { deadline_k, .. } = ask {
+        if let Ask::Waiting {
+            request_k,
+            deadline_k,
+        } = ask
+        {
             if k >= deadline_k {
                 // the reply may be on its way still: wait a little longer
                 // next time (doubling instead left a vehicle 16 s between
                 // attempts when half the messages were lost, and its
                 // manager's bookings, never confirmed, in the others' way)
                 self.tally.timeouts += 1;
+                self.log.push(json!({
+                    "event": "reservation", "id": self.me, "junction": junction,
+                    "action": "timeout", "request_k": request_k,
+                }));
                 self.timeout_ticks =
                     (self.timeout_ticks + TIMEOUT_STEP_TICKS).min(MAX_TIMEOUT_TICKS);
                 ask = Ask::Idle { next_k: k };
@@ -306,6 +357,7 @@ impl Reserver {
             Ask::Granted {
                 arrive_s,
                 speed_mps,
+                ..
             } => Some((arrive_s, speed_mps)),
             _ => None,
         };

@@ -222,10 +222,18 @@ impl Manager {
         Self::default()
     }
 
-    /// Forgets every reservation whose every zone is left before `now_s`.
-    pub fn expire(&mut self, now_s: f64) {
-        self.booked
-            .retain(|_, slots| slots.iter().any(|s| s.to_s >= now_s));
+    /// Forgets every reservation whose every zone is left before `now_s`,
+    /// and says whose they were.
+    pub fn expire(&mut self, now_s: f64) -> Vec<VehicleId> {
+        let mut gone = Vec::new();
+        self.booked.retain(|who, slots| {
+            let live = slots.iter().any(|s| s.to_s >= now_s);
+            if !live {
+                gone.push(who.clone());
+            }
+            live
+        });
+        gone
     }
 
     /// Handles `who`'s request to reach `passage`'s line at `arrive_s` at
@@ -333,7 +341,7 @@ mod tests {
         // a asks again for a time b holds: rejected, and a holds nothing
         assert!(!m.handle(&"a".into(), &passage(0), 20.0, 5.0, &p));
         assert_eq!(m.holders().collect::<Vec<_>>(), [&VehicleId::from("b")]);
-        m.expire(1000.0);
+        assert_eq!(m.expire(1000.0), [VehicleId::from("b")]);
         assert_eq!(m.holders().count(), 0);
     }
 

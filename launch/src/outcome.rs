@@ -24,7 +24,10 @@
 //!    given (`scenarios/cross-saturated.toml`).
 //! 5. **disagreed** (exit 6): safe, live and complete, but at some tick two
 //!    agents held orders that put each other the other way round (pairwise
-//!    agreement below 1, [`crate::agreement`]).
+//!    agreement below 1, [`crate::agreement`]); under `--policy
+//!    reservation`, at some tick a vehicle and its manager did not hold the
+//!    same grant (grant agreement below 1,
+//!    [`crate::agreement::measure_grants`]).
 //! 6. **ok** (exit 0): none of these.
 //!
 //! Exit 2 stays bad input or a process failure.
@@ -125,6 +128,9 @@ pub struct Evidence {
     pub left_behind: usize,
     /// Pairwise agreement; `None` when no pair-tick was judged.
     pub pairwise_agreement: Option<f64>,
+    /// Agreement with the managers' grants; `None` when no vehicle-tick
+    /// was judged (no reservation).
+    pub grant_agreement: Option<f64>,
 }
 
 impl Evidence {
@@ -138,6 +144,7 @@ impl Evidence {
             blocked: s.blocked.len(),
             left_behind: s.vehicles.saturating_sub(s.completed),
             pairwise_agreement: s.pairwise_agreement,
+            grant_agreement: s.grant_agreement,
         }
     }
 }
@@ -152,7 +159,9 @@ pub fn classify(e: &Evidence) -> Outcome {
         Outcome::Lost
     } else if e.left_behind > 0 {
         Outcome::Saturated
-    } else if e.pairwise_agreement.is_some_and(|a| a < 1.0) {
+    } else if e.pairwise_agreement.is_some_and(|a| a < 1.0)
+        || e.grant_agreement.is_some_and(|a| a < 1.0)
+    {
         Outcome::Disagreed
     } else {
         Outcome::Ok
@@ -243,7 +252,7 @@ fn managers_lost(s: &Summary) -> Vec<String> {
 /// run of several vehicles in which no two agents ever held orders naming
 /// each other (every beacon too late for the consensus, say) agreed on
 /// nothing, so it does not read as agreed.
-fn headline(
+pub(crate) fn headline(
     outcome: Outcome,
     pairwise: Option<f64>,
     vehicles: usize,
@@ -251,7 +260,12 @@ fn headline(
 ) -> &'static str {
     match outcome {
         // no agent orders anything: the managers do
-        Outcome::Ok if policy == "reservation" => "SAFE, every crossing granted by its manager",
+        Outcome::Ok if policy == "reservation" => {
+            "SAFE, every crossing granted by its manager, every grant agreed"
+        }
+        Outcome::Disagreed if policy == "reservation" => {
+            "SAFE, but vehicles and their managers DISAGREED on grants"
+        }
         Outcome::Ok if pairwise.is_none() && vehicles > 1 => {
             "SAFE, agreement NOT MEASURED (no two agents' orders named each other)"
         }
@@ -297,11 +311,22 @@ fn grants(s: &Summary) -> String {
         return String::new();
     };
     let n = |k: &str| r.get(k).and_then(serde_json::Value::as_u64).unwrap_or(0);
+    let d = |k: &str| {
+        s.extra
+            .get("grant_disagreement")
+            .and_then(|g| g.get(k))
+            .and_then(serde_json::Value::as_u64)
+            .unwrap_or(0)
+    };
     format!(
-        ": {} grants, {} rejections, {} missed",
+        ": {} grants, {} rejections, {} missed; grant agreement {} over {} vehicle-ticks ({} with a grant its manager did not book, {} with a booking its vehicle did not know)",
         n("grants"),
         n("rejections"),
-        n("missed")
+        n("missed"),
+        ratio(s.grant_agreement, 4),
+        s.grant_ticks,
+        d("unbooked_grant_ticks"),
+        d("unknown_booking_ticks")
     )
 }
 
@@ -353,6 +378,9 @@ mod tests {
         // under reservation nobody orders: no agreement to measure
         let granted = headline(Outcome::Ok, None, 77, "reservation");
         assert!(!granted.contains("AGREED") && granted.contains("granted"));
+        // but vehicles and managers can disagree on the grants
+        let split = headline(Outcome::Disagreed, None, 77, "reservation");
+        assert!(split.contains("DISAGREED") && split.contains("grants"));
     }
 
     #[test]
@@ -414,6 +442,22 @@ mod tests {
                 },
                 Outcome::Disagreed,
             ),
+            (
+                Evidence {
+                    pairwise_agreement: None,
+                    grant_agreement: Some(0.98),
+                    ..clean()
+                },
+                Outcome::Disagreed,
+            ),
+            (
+                Evidence {
+                    pairwise_agreement: None,
+                    grant_agreement: Some(1.0),
+                    ..clean()
+                },
+                Outcome::Ok,
+            ),
         ];
         for (e, want) in cases {
             assert_eq!(classify(&e), want, "{e:?}");
@@ -439,6 +483,7 @@ mod tests {
             blocked: 2,
             left_behind: 20,
             pairwise_agreement: Some(0.5),
+            grant_agreement: Some(0.5),
         };
         assert_eq!(classify(&all), Outcome::Unsafe);
         let e = Evidence {

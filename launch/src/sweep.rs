@@ -270,12 +270,15 @@ pub async fn sweep(
                 let Ok(mut d) = done.lock() else { break };
                 let line = match &result {
                     Ok(s) => format!(
-                        "{} drop {drop} delay {delay} seed {seed}: {}{}, {} violations, pairwise agreement {}, {}/{} completed, {:.0} veh/h",
+                        "{} drop {drop} delay {delay} seed {seed}: {}{}, {} violations, {} agreement {}, {}/{} completed, {:.0} veh/h",
                         policy.name(),
                         s.outcome.name(),
                         process_failure.as_deref().map_or(String::new(), |f| format!(" ({f})")),
                         s.violations,
-                        s.pairwise_agreement.map_or("n/a".into(), |a| format!("{a:.4}")),
+                        if s.grant_agreement.is_some() { "grant" } else { "pairwise" },
+                        s.pairwise_agreement
+                            .or(s.grant_agreement)
+                            .map_or("n/a".into(), |a| format!("{a:.4}")),
                         s.completed,
                         s.vehicles,
                         s.throughput_veh_h
@@ -350,7 +353,7 @@ fn write(path: &Path, text: &str) -> Result<(), String> {
 }
 
 /// The CSV header; the row writer below follows it.
-pub const CSV_HEADER: &str = "policy,drop,delay,seed,outcome,vehicles,completed,queued_outside_at_end,in_network_at_end,lost,blocked,violations,pairwise_agreement,pair_ticks,group_agreement,disagreement_episodes,commit_agreement,decisions,deadlocks,longest_standstill_s,longest_no_progress_s,throughput_veh_h,mean_delay_s,p95_delay_s,min_separation_m,mean_batch_length,faults_injected,shield_ticks,decision_msgs_per_veh_s,decision_bytes_per_veh_s,beacon_msgs_per_veh_s,beacon_bytes_per_veh_s,jitter,reorder,duplicate,wall_s,error,run_dir";
+pub const CSV_HEADER: &str = "policy,drop,delay,seed,outcome,vehicles,completed,queued_outside_at_end,in_network_at_end,lost,blocked,violations,pairwise_agreement,pair_ticks,group_agreement,disagreement_episodes,commit_agreement,decisions,grant_agreement,grant_ticks,deadlocks,longest_standstill_s,longest_no_progress_s,throughput_veh_h,mean_delay_s,p95_delay_s,min_separation_m,mean_batch_length,faults_injected,shield_ticks,decision_msgs_per_veh_s,decision_bytes_per_veh_s,beacon_msgs_per_veh_s,beacon_bytes_per_veh_s,jitter,reorder,duplicate,wall_s,error,run_dir";
 
 /// A CSV field that may hold commas or quotes: quoted, `"` doubled.
 fn quoted(text: &str) -> String {
@@ -387,6 +390,8 @@ fn to_csv(opts: &SweepOptions, cells: &[Cell]) -> String {
                     s.disagreement_episodes.len().to_string(),
                     opt(s.commit_agreement),
                     s.decisions.to_string(),
+                    opt(s.grant_agreement),
+                    s.grant_ticks.to_string(),
                     s.deadlocks.to_string(),
                     format!("{:.1}", s.longest_standstill_s),
                     format!("{:.1}", s.longest_no_progress_s),
@@ -502,7 +507,9 @@ fn to_markdown(opts: &SweepOptions, cells: &[Cell]) -> String {
          the runs that failed as processes and the *stuck* ones (traffic stood still, or no vehicle \
          left for a long time). *Decision msgs* are the messages per vehicle per second on the \
          families that carry decisions (none under least action or FCFS), with their payload bytes; \
-         *beacons* the same for the state beacons.\n",
+         *beacons* the same for the state beacons. Under reservation no agent orders anything: its \
+         agreement, marked *(grants)*, is the share of vehicle-ticks on which a vehicle and its \
+         manager held the same grant.\n",
         opts.scenario.display(),
         opts.seeds.0,
         opts.seeds.1,
@@ -527,7 +534,12 @@ fn to_markdown(opts: &SweepOptions, cells: &[Cell]) -> String {
                 ok.iter().map(|s| f(s)).sum::<f64>() / ok.len() as f64
             }
         };
-        let pairwise: Vec<f64> = ok.iter().filter_map(|s| s.pairwise_agreement).collect();
+        // under reservation: the agreement with the managers' grants
+        let pairwise: Vec<f64> = ok
+            .iter()
+            .filter_map(|s| s.pairwise_agreement.or(s.grant_agreement))
+            .collect();
+        let of_grants = ok.iter().any(|s| s.grant_agreement.is_some());
         let commit: Vec<f64> = ok.iter().filter_map(|s| s.commit_agreement).collect();
         let episodes: usize = ok.iter().map(|s| s.disagreement_episodes.len()).sum();
         let min_sep = ok
@@ -544,7 +556,7 @@ fn to_markdown(opts: &SweepOptions, cells: &[Cell]) -> String {
         });
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {:.2} | {} | {} | {} | {}/{} | {:.0} | {:.1} | {:.1} | {:.0} | {:.2} ({:.0}) | {:.2} ({:.0}) |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {:.2} | {}{} | {} | {} | {}/{} | {:.0} | {:.1} | {:.1} | {:.0} | {:.2} ({:.0}) | {:.2} ({:.0}) |",
             list[0].drop,
             list[0].delay,
             list[0].policy.name(),
@@ -555,6 +567,7 @@ fn to_markdown(opts: &SweepOptions, cells: &[Cell]) -> String {
             ok.iter().map(|s| s.violations).sum::<u64>(),
             min_sep,
             mean_min(&pairwise, 4),
+            if of_grants { " (grants)" } else { "" },
             episodes,
             mean_min(&commit, 3),
             completed,

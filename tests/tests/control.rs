@@ -221,6 +221,10 @@ fn a_reserving_run_is_safe_complete_and_replays_exactly() {
             assert!(before, "entered without a grant: {e}");
         }
     }
+    // vehicles and manager held the same grants at every tick
+    assert_eq!(s["grant_agreement"], 1.0, "{s}");
+    assert!(s["grant_ticks"].as_u64().unwrap() > 0, "{s}");
+    assert_eq!(s["outcome"], "ok", "{s}");
     let (_, b) = run("reserve-clean-b", &["--policy", "reservation"]);
     assert!(
         trajectories(&a) == trajectories(&b),
@@ -255,6 +259,32 @@ fn a_faulty_reserving_run_is_safe_complete_and_replays_exactly() {
         );
     }
     assert!(reservations(&s).1 > 0);
+    // a grant whose reply was dropped leaves the manager booking a slot its
+    // vehicle does not know it holds: the grant agreement sees it
+    let book: Vec<Value> = std::fs::read_to_string(a.join("managers").join("0.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<Value>(l).unwrap())
+        .collect();
+    let lost_grants = events
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter(|e| e["event"] == "fault" && e["fault"] == "drop" && e["message"] == "reply")
+        .filter(|e| {
+            book.iter()
+                .any(|b| b["granted"] == true && b["id"] == e["receiver"] && b["k"] == e["reply_k"])
+        })
+        .count();
+    assert!(
+        lost_grants > 0,
+        "no grant was lost: the check below proves nothing"
+    );
+    let unknown = s["grant_disagreement"]["unknown_booking_ticks"]
+        .as_u64()
+        .unwrap();
+    assert!(unknown > 0, "{lost_grants} grants lost, none seen: {s}");
+    assert!(s["grant_agreement"].as_f64().unwrap() < 1.0, "{s}");
+    assert_eq!(s["outcome"], "disagreed", "{s}");
     let (_, b) = run("reserve-faulty-b", &flags);
     assert!(
         trajectories(&a) == trajectories(&b),

@@ -24,7 +24,8 @@
 //! reaches its vehicle before the vehicle's tick `k + 1`, where (its delay
 //! permitting) it is due.
 //!
-//! Its record: every request and its answer in `managers/<j>.jsonl`, its
+//! Its record: every request and its answer, and every reservation that
+//! expired (`"expired": true`), in `managers/<j>.jsonl`, its
 //! counts in `managers/<j>.json`, and the faults it injected on requests
 //! in `agents/manager-<j>.faults.jsonl` (merged into the run's events with
 //! the agents').
@@ -240,7 +241,13 @@ pub async fn run_manager(
             writeln!(faults_out, "{f}")?;
         }
         due.sort_by(|a, b| a.k.cmp(&b.k).then_with(|| a.id.cmp(&b.id)));
-        book.expire(tick.t);
+        for id in book.expire(tick.t) {
+            writeln!(
+                audit,
+                "{}",
+                json!({"k": tick.k, "t": tick.t, "id": id, "expired": true})
+            )?;
+        }
         for req in due {
             let Some(passage) = route_of
                 .get(&req.id)

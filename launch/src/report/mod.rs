@@ -225,7 +225,11 @@ fn verdict(summary: &serde_json::Map<String, Value>) -> (&'static str, bool) {
         .get("outcome")
         .and_then(|o| serde_json::from_value::<crate::outcome::Outcome>(o.clone()).ok())
     {
-        return (o.headline(), o == crate::outcome::Outcome::Ok);
+        let policy = summary.get("policy").and_then(Value::as_str).unwrap_or("");
+        let pairwise = summary.get("pairwise_agreement").and_then(Value::as_f64);
+        let vehicles = summary.get("vehicles").and_then(Value::as_u64).unwrap_or(0);
+        let words = crate::outcome::headline(o, pairwise, vehicles as usize, policy);
+        return (words, o == crate::outcome::Outcome::Ok);
     }
     // a record from before outcomes: safety and agreement only
     let violations = summary
@@ -273,6 +277,14 @@ fn key_figures(rec: &RunRecord) -> String {
         )
     } else {
         String::new()
+    };
+    // under reservation: the agreement with the managers' grants
+    let per_tick = match get("grant_agreement").as_f64() {
+        Some(g) => format!(
+            r#"{per_tick} · grant agreement <span id="grant-agreement">{g:.4}</span> ({} vehicle-ticks)"#,
+            get("grant_ticks")
+        ),
+        None => per_tick,
     };
     format!(
         r#"<p class="figures" id="figures">{} vehicles, {} completed · {} violations · min separation {}{per_tick} · commit agreement {} · throughput {} · mean delay {} · seed {} · {} s simulated</p>

@@ -4,8 +4,8 @@
 //! `drop`, `delay`, `seed`, `violations`, `commit_agreement` (named
 //! `order_agreement` in sweeps written before it was renamed),
 //! `throughput_veh_h`, `mean_delay_s` and `min_separation_m`, and
-//! optionally `pairwise_agreement`, `group_agreement` and
-//! `disagreement_episodes` (all found by name; others are ignored; a sweep
+//! optionally `pairwise_agreement`, `group_agreement`, `grant_agreement`
+//! and `disagreement_episodes` (all found by name; others are ignored; a sweep
 //! without an optional column has no map of it). Each `(drop, delay)` cell
 //! aggregates its seeds: violations and episodes are summed, the minimum
 //! separation is the least, the rest are means, and the per-tick agreements
@@ -104,7 +104,7 @@ impl Metric {
 }
 
 /// The metrics: the heat maps, and the columns of the cells' table.
-const METRICS: [Metric; 10] = [
+const METRICS: [Metric; 11] = [
     Metric {
         columns: &["violations"],
         title: Some("separation violations (pair-ticks, summed over seeds)"),
@@ -122,6 +122,15 @@ const METRICS: [Metric; 10] = [
     Metric {
         columns: &["group_agreement"],
         title: Some("group agreement per tick (mean over seeds; least seed below)"),
+        combine: Combine::MeanAndMin,
+        decimals: 4,
+        required: false,
+    },
+    Metric {
+        columns: &["grant_agreement"],
+        title: Some(
+            "agreement with the managers' grants per tick (reservation; mean over seeds; least seed below)",
+        ),
         combine: Combine::MeanAndMin,
         decimals: 4,
         required: false,
@@ -389,7 +398,13 @@ fn colours(metric: &Metric, v: f64, lo: f64, hi: f64) -> (String, &'static str) 
 const CLAIM_HOLDS: &str = "#d9f0d3";
 
 /// The index of the episodes' column in [`METRICS`].
-const EPISODES: usize = 3;
+const EPISODES: usize = {
+    let mut i = 0;
+    while !matches!(METRICS[i].columns[0].as_bytes(), b"disagreement_episodes") {
+        i += 1;
+    }
+    i
+};
 
 /// The heat map of metric `m` (which has a title).
 /// With several policies in the sweep, `policy` names the one mapped: in
@@ -660,11 +675,11 @@ mod tests {
         0.3,5,1,2,,500,20.0,0.5,x\n";
 
     /// A sweep with the per-tick agreement.
-    const NEW: &str = "drop,delay,seed,violations,commit_agreement,pairwise_agreement,group_agreement,disagreement_episodes,throughput_veh_h,mean_delay_s,p95_delay_s,min_separation_m,decision_msgs_per_veh_s\n\
-        0,0,1,0,1.0,1.0,1.0,0,540,10.0,20.0,2.0,0\n\
-        0,0,2,0,1.0,1.0,1.0,0,560,12.0,22.0,1.5,0\n\
-        0.3,5,1,0,1.0,0.99,0.95,3,500,20.0,40.0,1.9,0\n\
-        0.3,5,2,0,1.0,0.97,0.93,5,480,22.0,44.0,1.8,0\n";
+    const NEW: &str = "drop,delay,seed,violations,commit_agreement,pairwise_agreement,group_agreement,grant_agreement,disagreement_episodes,throughput_veh_h,mean_delay_s,p95_delay_s,min_separation_m,decision_msgs_per_veh_s\n\
+        0,0,1,0,1.0,1.0,1.0,1.0,0,540,10.0,20.0,2.0,0\n\
+        0,0,2,0,1.0,1.0,1.0,1.0,0,560,12.0,22.0,1.5,0\n\
+        0.3,5,1,0,1.0,0.99,0.95,0.96,3,500,20.0,40.0,1.9,0\n\
+        0.3,5,2,0,1.0,0.97,0.93,0.92,5,480,22.0,44.0,1.8,0\n";
 
     /// The index of the metric named `name`.
     fn at(name: &str) -> usize {
@@ -705,10 +720,16 @@ mod tests {
         assert!((c.values[p].unwrap() - 0.98).abs() < 1e-12);
         assert_eq!(c.least[p], Some(0.97));
         assert_eq!(c.least[at("group_agreement")], Some(0.93));
+        assert_eq!(c.least[at("grant_agreement")], Some(0.92));
         assert_eq!(c.values[at("disagreement_episodes")], Some(8.0), "summed");
         assert_eq!(c.least[at("throughput_veh_h")], None, "a plain mean");
         let page = render_sweep(&sweep, Path::new("sweeps/x"));
-        for name in ["pairwise_agreement", "group_agreement", "commit_agreement"] {
+        for name in [
+            "pairwise_agreement",
+            "group_agreement",
+            "grant_agreement",
+            "commit_agreement",
+        ] {
             assert!(page.contains(&format!(r#"id="heat-{name}""#)), "{name}");
         }
         assert!(

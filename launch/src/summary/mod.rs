@@ -53,6 +53,14 @@ pub struct Summary {
     pub group_agreement: Option<f64>,
     /// Every disagreement episode.
     pub disagreement_episodes: Vec<crate::agreement::Episode>,
+    /// Under `--policy reservation`: the vehicle-ticks on which a vehicle
+    /// and its manager held the same grant, over those on which either held
+    /// one ([`crate::agreement::measure_grants`]); `null` when none was
+    /// judged (every other policy). The disagreeing ticks by kind are
+    /// `grant_disagreement` in [`Summary::extra`].
+    pub grant_agreement: Option<f64>,
+    /// Vehicle-ticks judged for `grant_agreement`.
+    pub grant_ticks: u64,
     /// How the run ended ([`crate::outcome`]).
     pub outcome: crate::outcome::Outcome,
     /// Vehicles that left the network, per hour of simulated time.
@@ -83,7 +91,7 @@ pub struct Summary {
     pub sim_s: f64,
     /// The seed.
     pub seed: u64,
-    /// `least-action`, `fcfs` or `announce`.
+    /// `least-action`, `fcfs`, `announce` or `reservation`.
     pub policy: Value,
     /// `lockstep` or `realtime`.
     pub mode: Value,
@@ -194,6 +202,27 @@ fn read_jsonl(path: &Path) -> Result<Vec<Value>, String> {
 }
 
 /// The strings of a JSON array (none if it is not one).
+/// Each reservation manager's book (`managers/<j>.jsonl`), by junction;
+/// none when the run had no manager.
+fn read_manager_books(run_dir: &Path) -> Result<Vec<(usize, Vec<Value>)>, String> {
+    let Ok(rd) = std::fs::read_dir(run_dir.join("managers")) else {
+        return Ok(Vec::new());
+    };
+    let mut books = Vec::new();
+    for path in rd.filter_map(Result::ok).map(|e| e.path()) {
+        let junction = path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .and_then(|n| n.strip_suffix(".jsonl"))
+            .and_then(|j| j.parse::<usize>().ok());
+        if let Some(j) = junction {
+            books.push((j, read_jsonl(&path)?));
+        }
+    }
+    books.sort_by_key(|(j, _)| *j);
+    Ok(books)
+}
+
 fn strings(v: &Value) -> Vec<String> {
     v.as_array()
         .map(|a| {
@@ -303,6 +332,7 @@ pub fn summarize(
         }
     }
     let per_tick = crate::agreement::measure(&audits, &events, m.scenario.params.tick_s);
+    let grants = crate::agreement::measure_grants(&read_manager_books(run_dir)?, &events);
     let pos = |o: &[String], id: &str| o.iter().position(|x| x == id);
     let agrees = |(me, pt, order): &(String, u64, Vec<String>)| {
         let Some(pm) = pos(order, me) else {
@@ -379,6 +409,16 @@ pub fn summarize(
     extra.insert("groups".into(), per_tick.groups.into());
     if per_tick.skipped > 0 {
         extra.insert("audit_lines_skipped".into(), per_tick.skipped.into());
+    }
+    if grants.ticks > 0 {
+        extra.insert(
+            "grant_disagreement".into(),
+            json!({"unbooked_grant_ticks": grants.unbooked_grant_ticks,
+                   "unknown_booking_ticks": grants.unknown_booking_ticks}),
+        );
+    }
+    if grants.skipped > 0 {
+        extra.insert("manager_lines_skipped".into(), grants.skipped.into());
     }
     extra.insert("faults_injected".into(), counts.faults.into());
     extra.insert("shield_ticks".into(), counts.shield_ticks.into());
@@ -475,6 +515,8 @@ pub fn summarize(
         pair_ticks: per_tick.pair_ticks,
         group_agreement: per_tick.group,
         disagreement_episodes: per_tick.episodes,
+        grant_agreement: grants.share,
+        grant_ticks: grants.ticks,
         outcome: crate::outcome::Outcome::Ok,
         throughput_veh_h: if sim_s > 0.0 {
             done.len() as f64 / sim_s * 3600.0

@@ -47,6 +47,9 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
+mod grants;
+pub use grants::{measure_grants, GrantAgreement};
+
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
