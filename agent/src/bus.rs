@@ -26,9 +26,7 @@ pub(crate) fn bus<E: std::fmt::Display>(e: E) -> AgentError {
     AgentError::Bus(e.to_string())
 }
 
-/// What an agent put on the bus, per key family: messages and payload
-/// bytes (zenoh adds its framing and the key to each).
-pub(crate) type Sent = BTreeMap<&'static str, (u64, u64)>;
+pub(crate) use etiquette_common::wire::Sent;
 
 /// One message on the bus, blocking rather than dropping when congested:
 /// lockstep relies on every beacon and command arriving. Counted in
@@ -40,11 +38,8 @@ pub(crate) async fn publish(
     key: String,
     msg: &Message,
 ) -> Result<(), AgentError> {
-    let payload = wire::encode(msg);
     let family = keys.family(&key).map_or("other", |f| f.name());
-    let tally = sent.entry(family).or_default();
-    tally.0 += 1;
-    tally.1 += payload.len() as u64;
+    let payload = wire::encode_counted(msg, sent, family);
     session
         .put(key, payload)
         .congestion_control(CongestionControl::Block)

@@ -281,6 +281,19 @@ pub fn encode(m: &Message) -> Vec<u8> {
     out
 }
 
+/// What a process put on the bus, per key family: messages and payload
+/// bytes (zenoh adds its framing and the key to each).
+pub type Sent = std::collections::BTreeMap<&'static str, (u64, u64)>;
+
+/// Encodes a message, counting it and its bytes in `sent` under `family`.
+pub fn encode_counted(m: &Message, sent: &mut Sent, family: &'static str) -> Vec<u8> {
+    let payload = encode(m);
+    let tally = sent.entry(family).or_default();
+    tally.0 += 1;
+    tally.1 += payload.len() as u64;
+    payload
+}
+
 fn body<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, WireError> {
     let (m, used): (T, usize) = bincode::serde::decode_from_slice(bytes, config())
         .map_err(|e| WireError::Body(e.to_string()))?;

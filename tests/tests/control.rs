@@ -12,26 +12,14 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
-use support::{etiquette, leftovers, scratch, summary, BIN, RUN_DEADLINE};
+use support::{etiquette, leftovers, scratch, smoke_run, summary, BIN, RUN_DEADLINE};
 
 /// Runs the smoke scenario (seed 11) under `flags` into a fresh directory;
 /// checks it is safe, that every vehicle left, and that nothing outlived
 /// it; returns its summary and directory.
 fn run(name: &str, flags: &[&str]) -> (Value, PathBuf) {
-    let dir = scratch(name);
-    let d = dir.to_str().unwrap();
-    let mut args = vec![
-        "run",
-        "scenarios/cross-smoke.toml",
-        "--seed",
-        "11",
-        "--out",
-        d,
-    ];
-    args.extend_from_slice(flags);
-    let out = etiquette(&args, RUN_DEADLINE);
+    let (out, s, dir) = smoke_run(name, flags);
     let stderr = String::from_utf8_lossy(&out.stderr);
-    let s = summary(&dir);
     assert!(
         matches!(out.status.code(), Some(0 | 6)),
         "{flags:?}: {:?}\n{stderr}",
@@ -42,7 +30,6 @@ fn run(name: &str, flags: &[&str]) -> (Value, PathBuf) {
         s["completed"], s["vehicles"],
         "{flags:?}: every vehicle left: {s}"
     );
-    assert!(leftovers(d).is_empty(), "processes outlived the run");
     (s, dir)
 }
 

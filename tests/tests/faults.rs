@@ -9,27 +9,15 @@
 mod support;
 
 use serde_json::Value;
-use support::{etiquette, leftovers, scratch, summary, RUN_DEADLINE};
+use support::{etiquette, leftovers, scratch, smoke_run, summary, RUN_DEADLINE};
 
 /// Runs the smoke scenario (seed 11) with `flags`; checks the verdict is a
 /// verdict — ok, disagreed or lost, its exit code the summary's outcome's,
 /// never unsafe, stuck, saturated or a failure — zero violations, every
 /// surviving vehicle completed, nothing left running; returns the summary.
 fn faulty_run(name: &str, flags: &[&str]) -> Value {
-    let dir = scratch(name);
-    let d = dir.to_str().unwrap();
-    let mut args = vec![
-        "run",
-        "scenarios/cross-smoke.toml",
-        "--seed",
-        "11",
-        "--out",
-        d,
-    ];
-    args.extend_from_slice(flags);
-    let out = etiquette(&args, RUN_DEADLINE);
+    let (out, s, _) = smoke_run(name, flags);
     let stderr = String::from_utf8_lossy(&out.stderr);
-    let s = summary(&dir);
     let code = match s["outcome"].as_str() {
         Some("ok") => 0,
         Some("lost") => 5,
@@ -50,7 +38,6 @@ fn faulty_run(name: &str, flags: &[&str]) -> Value {
         s["vehicles"].as_u64().unwrap(),
         "{flags:?}: every surviving vehicle completes: {s}"
     );
-    assert!(leftovers(d).is_empty(), "processes outlived the run");
     s
 }
 

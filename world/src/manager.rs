@@ -63,9 +63,10 @@ pub struct ManagerConfig {
 }
 
 /// What the manager heard, before the fault model: requests that passed
-/// the checks, and the rejected ones by cause.
+/// the checks (each with its vehicle's passage), and the rejected ones by
+/// cause.
 struct Inbox {
-    channel: Channel<Request>,
+    channel: Channel<(Request, Passage)>,
     rejected: BTreeMap<String, u64>,
     received: u64,
 }
@@ -102,13 +103,10 @@ async fn publish(
     session: &Session,
     key: String,
     msg: &Message,
-    sent: &mut BTreeMap<&'static str, (u64, u64)>,
+    sent: &mut wire::Sent,
     family: &'static str,
 ) -> Result<(), WorldError> {
-    let payload = wire::encode(msg);
-    let tally = sent.entry(family).or_default();
-    tally.0 += 1;
-    tally.1 += payload.len() as u64;
+    let payload = wire::encode_counted(msg, sent, family);
     session
         .put(key, payload)
         .congestion_control(CongestionControl::Block)
@@ -165,13 +163,14 @@ pub async fn run_manager(
             let cause = match wire::decode(&sample.payload().to_bytes()) {
                 Ok(Message::Request(req)) => {
                     match check(key, &req, &ks, j, &rs, &ps, p.v_max_mps) {
-                        Ok(_) => {
-                            let (id, k) = (req.id.clone(), req.k);
+                        Ok(passage) => {
+                            let (id, k, passage) = (req.id.clone(), req.k, passage.clone());
                             let link = VehicleId::new(format!("{id}@reserve"));
                             let mut fields = serde_json::Map::new();
                             fields.insert("message".into(), json!("request"));
                             fields.insert("request_k".into(), json!(k));
-                            ib.channel.admit(req, &id, &link, k, Instant::now(), fields);
+                            ib.channel
+                                .admit((req, passage), &id, &link, k, Instant::now(), fields);
                             return;
                         }
                         Err(cause) => cause,
@@ -218,7 +217,7 @@ pub async fn run_manager(
         .map_err(bus)?;
 
     let mut book = Manager::new();
-    let mut sent: BTreeMap<&'static str, (u64, u64)> = BTreeMap::new();
+    let mut sent = wire::Sent::new();
     let (mut granted, mut rejected, mut ticks) = (0u64, 0u64, 0u64);
     let mut shutdown = std::pin::pin!(shutdown);
     loop {
@@ -240,7 +239,7 @@ pub async fn run_manager(
             f["t"] = json!(tick.t);
             writeln!(faults_out, "{f}")?;
         }
-        due.sort_by(|a, b| a.k.cmp(&b.k).then_with(|| a.id.cmp(&b.id)));
+        due.sort_by(|(a, _), (b, _)| a.k.cmp(&b.k).then_with(|| a.id.cmp(&b.id)));
         for id in book.expire(tick.t) {
             writeln!(
                 audit,
@@ -248,14 +247,8 @@ pub async fn run_manager(
                 json!({"k": tick.k, "t": tick.t, "id": id, "expired": true})
             )?;
         }
-        for req in due {
-            let Some(passage) = route_of
-                .get(&req.id)
-                .and_then(|&r| passages[r].iter().find(|p| p.junction == j))
-            else {
-                continue;
-            };
-            let ok = book.handle(&req.id, passage, req.arrive_s, req.speed_mps, &p);
+        for (req, passage) in due {
+            let ok = book.handle(&req.id, &passage, req.arrive_s, req.speed_mps, &p);
             if ok {
                 granted += 1;
             } else {
@@ -292,7 +285,7 @@ fn write_counts(
     cfg: &ManagerConfig,
     j: usize,
     inbox: &Mutex<Inbox>,
-    sent: &BTreeMap<&'static str, (u64, u64)>,
+    sent: &wire::Sent,
     granted: u64,
     rejected: u64,
     ticks: u64,

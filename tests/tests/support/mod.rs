@@ -53,6 +53,27 @@ pub fn etiquette(args: &[&str], deadline: Duration) -> Output {
     }
 }
 
+/// Runs the smoke scenario (seed 11) under `flags` into a fresh scratch
+/// directory `name`; checks that no process of it outlived it. Its output,
+/// summary and directory.
+pub fn smoke_run(name: &str, flags: &[&str]) -> (Output, Value, PathBuf) {
+    let dir = scratch(name);
+    let d = dir.to_str().expect("a UTF-8 scratch path").to_owned();
+    let mut args = vec![
+        "run",
+        "scenarios/cross-smoke.toml",
+        "--seed",
+        "11",
+        "--out",
+        &d,
+    ];
+    args.extend_from_slice(flags);
+    let out = etiquette(&args, RUN_DEADLINE);
+    let s = summary(&dir);
+    assert!(leftovers(&d).is_empty(), "processes outlived the run");
+    (out, s, dir)
+}
+
 /// `summary.json` of a run directory.
 pub fn summary(dir: &Path) -> Value {
     serde_json::from_slice(&std::fs::read(dir.join("summary.json")).expect("summary.json"))
