@@ -328,8 +328,9 @@ pub async fn run(
             )
         };
         // under `--policy reservation`: the standing with the managers,
-        // from its own published state, and the request to send
-        let (standing, request) = match (&reserver, own_last.as_ref().filter(|b| b.k + 1 == k)) {
+        // from its own published state, and what to send them
+        let (standing, to_managers) = match (&reserver, own_last.as_ref().filter(|b| b.k + 1 == k))
+        {
             (Some(rs), Some(own)) => {
                 let mut rs = rs
                     .lock()
@@ -340,7 +341,7 @@ pub async fn run(
                 record::write_faults(&mut faults_out, k, t, rs.take_log())?;
                 stepped
             }
-            _ => (reserve::Standing::default(), None),
+            _ => (reserve::Standing::default(), Vec::new()),
         };
         // (no agent orders anything under reservation: the managers do)
         let decisions: Vec<(RouteZone, Decision)> = if have_self && reserver.is_none() {
@@ -611,11 +612,17 @@ pub async fn run(
                 publish(&session, &keys, &mut sent, key, &Message::Announce(said)).await?;
             }
         }
-        // the request (`--policy reservation` only), before the beacon: it
-        // reaches the manager before the clock of the next tick
-        if let Some(req) = request {
-            let key = keys.request(req.junction as usize, &me);
-            publish(&session, &keys, &mut sent, key, &Message::Request(req)).await?;
+        // the request and the Done words (`--policy reservation` only),
+        // before the beacon: they reach the manager before the clock of the
+        // next tick
+        for word in to_managers {
+            let junction = match &word {
+                Message::Request(r) => r.junction,
+                Message::Done(d) => d.junction,
+                _ => continue,
+            };
+            let key = keys.request(junction as usize, &me);
+            publish(&session, &keys, &mut sent, key, &word).await?;
         }
         let (cx, cy) = cell_of(pose.position.x, pose.position.y, sensing.cell_m);
         let key = keys.beacon(cx, cy, &me);

@@ -28,6 +28,10 @@
 //! link from the manager, stamped with the manager's tick: in lockstep one
 //! stamped `k` is due at `k + 1 + delay`.
 //!
+//! Out of a junction it held a grant for, it says Done there
+//! ([`DONE_REPEATS`] times, [`DONE_EVERY_TICKS`] apart), and its manager
+//! frees the booking.
+//!
 //! Its record: a `reservation` event (junction, `request_k`) for each grant,
 //! rejection, missed grant and timeout, and a `released` one when it is out
 //! of a junction it held a grant for: the vehicle's side of the run's
@@ -40,11 +44,11 @@ use etiquette_common::channel::Channel;
 use etiquette_common::keys::{Family, Keys};
 use etiquette_common::planner::{free_entry, Approach};
 use etiquette_common::reservation::{
-    junctions, manager_name, passages, Passage, BACKOFF_TICKS, LATE_S, REPLY_TIMEOUT_TICKS,
-    REQUEST_LEAD_S,
+    junctions, manager_name, passages, Passage, BACKOFF_TICKS, DONE_EVERY_TICKS, DONE_REPEATS,
+    LATE_S, REPLY_TIMEOUT_TICKS, REQUEST_LEAD_S,
 };
 use etiquette_common::run::{Manifest, RunRoad};
-use etiquette_common::wire::{self, Message, Reply, Request};
+use etiquette_common::wire::{self, Done, Message, Reply, Request};
 use etiquette_common::{Params, VehicleId};
 use serde_json::{json, Value};
 
@@ -118,6 +122,9 @@ pub struct Reserver {
     logged: BTreeSet<String>,
     /// The passages it left holding a grant (each logged once).
     released: BTreeSet<usize>,
+    /// Done words still to say: the word, how many times more, and from
+    /// which tick.
+    dones: Vec<(Done, u32, u64)>,
     /// Records for the run's events, not yet written out.
     pub log: Vec<Value>,
 }
@@ -139,6 +146,7 @@ impl Reserver {
             rejected: BTreeMap::new(),
             logged: BTreeSet::new(),
             released: BTreeSet::new(),
+            dones: Vec::new(),
             log: Vec::new(),
         }
     }
@@ -187,9 +195,9 @@ impl Reserver {
     }
 
     /// Logs, once each, the grants of the passages before `current` (all
-    /// of them when it is past every one): the vehicle is out of those,
-    /// and holds nothing there any more.
-    fn release_before(&mut self, current: Option<usize>) {
+    /// of them when it is past every one), at tick `k`: the vehicle is out
+    /// of those, holds nothing there any more, and will say Done.
+    fn release_before(&mut self, k: u64, current: Option<usize>) {
         for (&i, ask) in &self.asks {
             let Ask::Granted { request_k, .. } = *ask else {
                 continue;
@@ -197,12 +205,35 @@ impl Reserver {
             if current.is_some_and(|c| i >= c) || !self.released.insert(i) {
                 continue;
             }
+            let Some(junction) = self.passages.get(i).map(|ps| ps.junction) else {
+                continue;
+            };
             self.log.push(json!({
-                "event": "reservation", "id": self.me,
-                "junction": self.passages.get(i).map(|ps| ps.junction),
+                "event": "reservation", "id": self.me, "junction": junction,
                 "action": "released", "request_k": request_k,
             }));
+            let done = Done {
+                id: self.me.clone(),
+                k,
+                junction: junction as u32,
+                request_k,
+            };
+            self.dones.push((done, DONE_REPEATS, k));
         }
+    }
+
+    /// The Done words due at tick `k`, stamped `k`.
+    fn due_dones(&mut self, k: u64) -> Vec<Message> {
+        let mut out = Vec::new();
+        for (done, left, next_k) in &mut self.dones {
+            if *next_k <= k && *left > 0 {
+                out.push(Message::Done(Done { k, ..done.clone() }));
+                *left -= 1;
+                *next_k = k + DONE_EVERY_TICKS;
+            }
+        }
+        self.dones.retain(|(_, left, _)| *left > 0);
+        out
     }
 
     /// Takes the replies due by tick `k`.
@@ -250,7 +281,8 @@ impl Reserver {
     }
 
     /// This tick's standing, at tick `k` from the vehicle's state `(s, v)`
-    /// at time `t0`, and the request to send, if any. `horizon_m`: how far
+    /// at time `t0`, and what to send its managers: a request, if any, and
+    /// the Done words due. `horizon_m`: how far
     /// before its line it starts to ask; `lead_gap_m`: the gap to the
     /// vehicle ahead on its path, if its range sensor sees one.
     #[allow(clippy::too_many_arguments)]
@@ -263,11 +295,12 @@ impl Reserver {
         p: &Params,
         horizon_m: f64,
         lead_gap_m: Option<f64>,
-    ) -> (Standing, Option<Request>) {
+    ) -> (Standing, Vec<Message>) {
         let current = self.passages.iter().position(|ps| s - p.length_m < ps.exit);
-        self.release_before(current);
+        self.release_before(k, current);
+        let mut out = self.due_dones(k);
         let Some(i) = current else {
-            return (Standing::default(), None);
+            return (Standing::default(), out);
         };
         let ps = &self.passages[i];
         let (line, junction) = (ps.line, ps.junction);
@@ -323,7 +356,6 @@ impl Reserver {
                 ask = Ask::Idle { next_k: k };
             }
         }
-        let mut request = None;
         if let Ask::Idle { next_k } = ask {
             // someone ahead has not reached the line yet: it asks first
             let first = lead_gap_m.is_none_or(|g| g + p.length_m >= line - s);
@@ -338,13 +370,13 @@ impl Reserver {
                 };
                 let speed_mps = etiquette_common::planner::plan(&ap, arrive_s - t0, None, p)
                     .map_or(free_v, |pl| pl.v_in);
-                request = Some(Request {
+                out.push(Message::Request(Request {
                     id: self.me.clone(),
                     k,
                     junction: junction as u32,
                     arrive_s,
                     speed_mps,
-                });
+                }));
                 self.tally.requests += 1;
                 ask = Ask::Waiting {
                     request_k: k,
@@ -366,7 +398,7 @@ impl Reserver {
                 passage: Some(i),
                 granted,
             },
-            request,
+            out,
         )
     }
 }

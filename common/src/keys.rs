@@ -12,7 +12,7 @@
 //! | `<root>/<run>/cell/<cx>/<cy>/<id>` | agent → agents watching the cell | [`crate::wire::Beacon`] |
 //! | liveliness `<root>/<run>/alive/<id>` | agent | up / gone |
 //! | `<root>/<run>/announce/<point>/<id>` | agent → agents with `point` on their route; only under `--policy announce` | [`crate::wire::Announce`] |
-//! | `<root>/<run>/reserve/<j>/request/<id>` | agent → junction `j`'s manager; only under `--policy reservation` | [`crate::wire::Request`] |
+//! | `<root>/<run>/reserve/<j>/request/<id>` | agent → junction `j`'s manager; only under `--policy reservation` | [`crate::wire::Request`], [`crate::wire::Done`] |
 //! | `<root>/<run>/reserve/<j>/reply/<id>` | manager `j` → agent `id` | [`crate::wire::Reply`] |
 //! | `<root>/<run>/reserve/<j>/ready` | manager `j` → world: tick handled | [`crate::wire::Tick`] |
 //! | liveliness `<root>/<run>/reserve/<j>/alive` | manager `j` | up / gone |
@@ -167,7 +167,7 @@ impl Keys {
         format!("{}/announce/**", self.base)
     }
 
-    /// A vehicle's request to junction `j`'s manager.
+    /// A vehicle's requests to junction `j`'s manager, and its Done words.
     pub fn request(&self, j: usize, id: &VehicleId) -> String {
         format!("{}/reserve/{j}/request/{id}", self.base)
     }

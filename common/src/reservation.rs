@@ -30,10 +30,22 @@
 //!   promise. A vehicle that finds it cannot reach its line within
 //!   [`LATE_S`] of the grant asks again. The shield still guards every
 //!   zone: a lost grant costs time, never separation.
+//! - **Done, as in AIM.** Out of the junction, a vehicle says so
+//!   ([`crate::wire::Done`], [`DONE_REPEATS`] times, [`DONE_EVERY_TICKS`]
+//!   apart, since a word can be lost) and its manager frees the booking
+//!   ([`Manager::done`]). A vehicle can fall behind its promise (held by
+//!   the vehicle ahead in a queue through a long merge zone): a booking
+//!   whose interval has passed without its Done is *overdue*, and its
+//!   zones count as still occupied, with no end, until the Done arrives or
+//!   [`OVERDUE_S`] have passed ([`Manager::expire`]). Expiring bookings on
+//!   their intervals alone left vehicles inside zones whose slots had been
+//!   granted to others: on `b3d/hwy11`, clean, 599 vehicle-ticks of grants
+//!   their manager no longer booked, one vehicle 27 s past its booking.
 
 use std::collections::BTreeMap;
 
 use crate::run::{RouteZone, RunRoad};
+use crate::wire::Request;
 use crate::{Params, VehicleId};
 
 /// Conflict points this close (m) are one junction.
@@ -62,6 +74,17 @@ pub const BACKOFF_TICKS: u64 = 5;
 /// Ticks a vehicle waits for a reply before it asks again: the request or
 /// its reply may be lost.
 pub const REPLY_TIMEOUT_TICKS: u64 = 10;
+
+/// How many times a vehicle out of a junction says Done there.
+pub const DONE_REPEATS: u32 = 10;
+
+/// Ticks between two of a vehicle's Done words.
+pub const DONE_EVERY_TICKS: u64 = 10;
+
+/// How long (s) after its interval an overdue booking, whose Done never
+/// came, is held before it is forgotten (its vehicle lost, or every Done
+/// lost).
+pub const OVERDUE_S: f64 = 60.0;
 
 /// The name junction `j`'s manager goes by: its bus user, and its end of
 /// every link of the fault model.
@@ -210,10 +233,11 @@ pub fn occupancy(passage: &Passage, arrive_s: f64, speed_mps: f64, p: &Params) -
         .collect()
 }
 
-/// One junction's book of reservations.
+/// One junction's book of reservations: per vehicle, the tick of the
+/// request it booked, and its slots.
 #[derive(Clone, Debug, Default)]
 pub struct Manager {
-    booked: BTreeMap<VehicleId, Vec<Slot>>,
+    booked: BTreeMap<VehicleId, (u64, Vec<Slot>)>,
 }
 
 impl Manager {
@@ -222,12 +246,12 @@ impl Manager {
         Self::default()
     }
 
-    /// Forgets every reservation whose every zone is left before `now_s`,
-    /// and says whose they were.
+    /// Forgets every reservation overdue by more than [`OVERDUE_S`] at
+    /// `now_s` (no Done came), and says whose they were.
     pub fn expire(&mut self, now_s: f64) -> Vec<VehicleId> {
         let mut gone = Vec::new();
-        self.booked.retain(|who, slots| {
-            let live = slots.iter().any(|s| s.to_s >= now_s);
+        self.booked.retain(|who, (_, slots)| {
+            let live = slots.iter().any(|s| s.to_s + OVERDUE_S >= now_s);
             if !live {
                 gone.push(who.clone());
             }
@@ -236,34 +260,46 @@ impl Manager {
         gone
     }
 
-    /// Handles `who`'s request to reach `passage`'s line at `arrive_s` at
-    /// `speed_mps`: its earlier reservation here is cancelled, and the new
-    /// one booked if it overlaps no other vehicle's of another class at
-    /// any zone, each interval widened by the headway. Whether granted.
-    pub fn handle(
-        &mut self,
-        who: &VehicleId,
-        passage: &Passage,
-        arrive_s: f64,
-        speed_mps: f64,
-        p: &Params,
-    ) -> bool {
-        self.booked.remove(who);
-        let mine = occupancy(passage, arrive_s, speed_mps, p);
+    /// `who` is out of the junction, having held the grant of its request
+    /// of `request_k`: its booking is freed. Whether one was (a repeated or
+    /// stale Done frees nothing).
+    pub fn done(&mut self, who: &VehicleId, request_k: u64) -> bool {
+        if self.booked.get(who).is_some_and(|(k, _)| *k == request_k) {
+            self.booked.remove(who);
+            true
+        } else {
+            false
+        }
+    }
+
+    /// Handles `req`, a request to reach `passage`'s line, at `now_s`: the
+    /// vehicle's earlier reservation here is cancelled, and the new one
+    /// booked if it overlaps no other vehicle's of another class at any
+    /// zone, each interval widened by the headway. A zone whose booked
+    /// interval has passed without its vehicle's Done is still occupied,
+    /// with no end. Whether granted.
+    pub fn handle(&mut self, req: &Request, passage: &Passage, now_s: f64, p: &Params) -> bool {
+        self.booked.remove(&req.id);
+        let mine = occupancy(passage, req.arrive_s, req.speed_mps, p);
         if mine.iter().any(|s| !s.to_s.is_finite()) {
             return false;
         }
         let h = p.headway_s;
-        let clash = self.booked.values().flatten().any(|b| {
+        let clash = self.booked.values().flat_map(|(_, b)| b).any(|b| {
+            let to_s = if b.to_s < now_s {
+                f64::INFINITY
+            } else {
+                b.to_s
+            };
             mine.iter().any(|m| {
                 m.point == b.point
                     && m.class != b.class
-                    && m.from_s - h < b.to_s
+                    && m.from_s - h < to_s
                     && b.from_s - h < m.to_s
             })
         });
         if !clash {
-            self.booked.insert(who.clone(), mine);
+            self.booked.insert(req.id.clone(), (req.k, mine));
         }
         !clash
     }
@@ -294,6 +330,17 @@ mod tests {
         }
     }
 
+    /// `id`'s request (of tick 0) to reach the line at `arrive_s`.
+    fn ask(id: &str, arrive_s: f64, speed_mps: f64) -> Request {
+        Request {
+            id: id.into(),
+            k: 0,
+            junction: 0,
+            arrive_s,
+            speed_mps,
+        }
+    }
+
     fn passage(class: usize) -> Passage {
         Passage {
             junction: 0,
@@ -307,42 +354,82 @@ mod tests {
     fn the_first_request_is_granted_and_an_overlapping_one_rejected() {
         let p = Params::default();
         let mut m = Manager::new();
-        assert!(m.handle(&"a".into(), &passage(0), 10.0, 5.0, &p));
+        assert!(m.handle(&ask("a", 10.0, 5.0), &passage(0), 0.0, &p));
         assert!(
-            !m.handle(&"b".into(), &passage(1), 10.5, 5.0, &p),
+            !m.handle(&ask("b", 10.5, 5.0), &passage(1), 0.0, &p),
             "overlap"
         );
         // the same file is car-following, not a conflict
-        assert!(m.handle(&"c".into(), &passage(0), 10.5, 5.0, &p));
+        assert!(m.handle(&ask("c", 10.5, 5.0), &passage(0), 0.0, &p));
         // later, clear of a's interval and the headway
         let a_out = occupancy(&passage(0), 10.0, 5.0, &p)[0].to_s;
-        assert!(m.handle(&"b".into(), &passage(1), a_out + p.headway_s + 1.0, 5.0, &p));
+        assert!(m.handle(
+            &ask("b", a_out + p.headway_s + 1.0, 5.0),
+            &passage(1),
+            0.0,
+            &p
+        ));
     }
 
     #[test]
     fn a_repeated_request_replaces_the_vehicles_own_and_is_granted_again() {
         let p = Params::default();
         let mut m = Manager::new();
-        assert!(m.handle(&"a".into(), &passage(0), 10.0, 5.0, &p));
+        assert!(m.handle(&ask("a", 10.0, 5.0), &passage(0), 0.0, &p));
         // the duplicate (or a retry) does not clash with itself
-        assert!(m.handle(&"a".into(), &passage(0), 10.0, 5.0, &p));
-        assert!(m.handle(&"a".into(), &passage(0), 15.0, 5.0, &p));
+        assert!(m.handle(&ask("a", 10.0, 5.0), &passage(0), 0.0, &p));
+        assert!(m.handle(&ask("a", 15.0, 5.0), &passage(0), 0.0, &p));
         assert_eq!(m.holders().count(), 1);
         // its earlier slot is free for another now
-        assert!(m.handle(&"b".into(), &passage(1), 10.0, 5.0, &p));
+        assert!(m.handle(&ask("b", 10.0, 5.0), &passage(1), 0.0, &p));
     }
 
     #[test]
     fn a_rejected_request_cancels_the_earlier_reservation_and_old_ones_expire() {
         let p = Params::default();
         let mut m = Manager::new();
-        assert!(m.handle(&"a".into(), &passage(0), 10.0, 5.0, &p));
-        assert!(m.handle(&"b".into(), &passage(1), 20.0, 5.0, &p));
+        assert!(m.handle(&ask("a", 10.0, 5.0), &passage(0), 0.0, &p));
+        assert!(m.handle(&ask("b", 20.0, 5.0), &passage(1), 0.0, &p));
         // a asks again for a time b holds: rejected, and a holds nothing
-        assert!(!m.handle(&"a".into(), &passage(0), 20.0, 5.0, &p));
+        assert!(!m.handle(&ask("a", 20.0, 5.0), &passage(0), 0.0, &p));
         assert_eq!(m.holders().collect::<Vec<_>>(), [&VehicleId::from("b")]);
-        assert_eq!(m.expire(1000.0), [VehicleId::from("b")]);
+        assert_eq!(m.expire(1000.0), [VehicleId::from("b")], "overdue for long");
         assert_eq!(m.holders().count(), 0);
+    }
+
+    #[test]
+    fn done_frees_a_booking_at_once_and_a_stale_done_frees_nothing() {
+        let p = Params::default();
+        let mut m = Manager::new();
+        let a = Request {
+            k: 3,
+            ..ask("a", 10.0, 5.0)
+        };
+        assert!(m.handle(&a, &passage(0), 0.0, &p));
+        assert!(!m.handle(&ask("b", 10.5, 5.0), &passage(1), 0.0, &p));
+        assert!(!m.done(&"a".into(), 2), "a Done for another request");
+        assert!(m.done(&"a".into(), 3));
+        assert!(!m.done(&"a".into(), 3), "repeated: nothing left to free");
+        assert!(m.handle(&ask("b", 10.5, 5.0), &passage(1), 0.0, &p));
+    }
+
+    #[test]
+    fn an_overdue_booking_occupies_its_zone_until_done_then_expires() {
+        let p = Params::default();
+        let mut m = Manager::new();
+        assert!(m.handle(&ask("a", 10.0, 5.0), &passage(0), 0.0, &p));
+        let a_out = occupancy(&passage(0), 10.0, 5.0, &p)[0].to_s;
+        // b asks for a time after a's interval and its headway: granted
+        // while a may still keep it ...
+        let later = ask("b", a_out + p.headway_s + 1.0, 5.0);
+        let mut early = m.clone();
+        assert!(early.handle(&later, &passage(1), a_out - 1.0, &p));
+        // ... not once a's interval is over and a has not said Done: a
+        // is still in the zone, for all the manager knows
+        assert!(!m.handle(&later, &passage(1), a_out + 0.5, &p));
+        assert_eq!(m.expire(a_out + OVERDUE_S - 0.5), Vec::<VehicleId>::new());
+        assert_eq!(m.expire(a_out + OVERDUE_S + 0.5), [VehicleId::from("a")]);
+        assert!(m.handle(&later, &passage(1), a_out + OVERDUE_S + 0.5, &p));
     }
 
     #[test]

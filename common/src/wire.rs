@@ -9,8 +9,9 @@
 //! Under the default policies no message carries an order, a slot, a plan
 //! or an intention: agents share only their state. Only the control groups
 //! say their decisions, each on key families of its own: `--policy
-//! announce` in [`Announce`], `--policy reservation` in [`Request`] and
-//! [`Reply`] (and its managers' [`Tick`] on `reserve/<j>/ready`).
+//! announce` in [`Announce`], `--policy reservation` in [`Request`],
+//! [`Done`] and [`Reply`] (and its managers' [`Tick`] on
+//! `reserve/<j>/ready`).
 
 use std::fmt;
 
@@ -134,6 +135,21 @@ pub struct Request {
     pub speed_mps: f64,
 }
 
+/// A vehicle's word that it is out of a junction it held a grant for (as
+/// AIM's DONE), on its request key `reserve/<j>/request/<id>`: its
+/// manager frees the booking. Repeated a few times, since it may be lost.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Done {
+    /// Who is out.
+    pub id: VehicleId,
+    /// The tick it says so at.
+    pub k: u64,
+    /// The junction.
+    pub junction: u32,
+    /// The tick of the request whose grant it held.
+    pub request_k: u64,
+}
+
 /// A manager's answer to a [`Request`], on `reserve/<j>/reply/<id>`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Reply {
@@ -170,6 +186,8 @@ pub enum Message {
     Request(Request),
     /// See [`Reply`].
     Reply(Reply),
+    /// See [`Done`].
+    Done(Done),
 }
 
 impl Message {
@@ -182,6 +200,7 @@ impl Message {
             Self::Announce(_) => 5,
             Self::Request(_) => 6,
             Self::Reply(_) => 7,
+            Self::Done(_) => 8,
         }
     }
 
@@ -200,6 +219,7 @@ impl Message {
             Self::Announce(_) => true,
             Self::Request(m) => m.arrive_s.is_finite() && m.speed_mps.is_finite(),
             Self::Reply(m) => m.arrive_s.is_finite() && m.speed_mps.is_finite(),
+            Self::Done(_) => true,
         }
     }
 }
@@ -274,6 +294,7 @@ pub fn encode(m: &Message) -> Vec<u8> {
         Message::Announce(x) => bincode::serde::encode_to_vec(x, config()),
         Message::Request(x) => bincode::serde::encode_to_vec(x, config()),
         Message::Reply(x) => bincode::serde::encode_to_vec(x, config()),
+        Message::Done(x) => bincode::serde::encode_to_vec(x, config()),
     };
     // Encoding plain structs into a Vec cannot fail; an empty body would be
     // rejected by every decoder anyway.
@@ -319,6 +340,7 @@ pub fn decode(bytes: &[u8]) -> Result<Message, WireError> {
         5 => Message::Announce(body(rest)?),
         6 => Message::Request(body(rest)?),
         7 => Message::Reply(body(rest)?),
+        8 => Message::Done(body(rest)?),
         k => return Err(WireError::Kind(*k)),
     };
     if !m.all_finite() {
@@ -379,6 +401,12 @@ mod tests {
                 granted: true,
                 arrive_s: 3.25,
                 speed_mps: 4.5,
+            }),
+            Message::Done(Done {
+                id: "v0002".into(),
+                k: 30,
+                junction: 1,
+                request_k: 9,
             }),
         ]
     }

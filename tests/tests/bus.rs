@@ -53,7 +53,7 @@ async fn reservations_travel_only_on_their_own_families() {
     let families = audit_the_wire(&["--policy", "reservation"], "reservation").await;
     assert_eq!(
         families.keys().copied().collect::<Vec<_>>(),
-        ["cell", "clock", "cmd", "odom", "over", "ready", "reply", "request"],
+        ["cell", "clock", "cmd", "done", "odom", "over", "ready", "reply", "request"],
         "{families:?}"
     );
 }
@@ -179,6 +179,12 @@ async fn audit_the_wire(flags: &[&str], name: &str) -> BTreeMap<&'static str, us
                 if r.id.as_str() == id && r.junction as usize == *j =>
             {
                 "request"
+            }
+            // out of the junction: the vehicle's Done, on its request key
+            (Family::Request(j, id), Message::Done(d))
+                if d.id.as_str() == id && d.junction as usize == *j =>
+            {
+                "done"
             }
             (Family::Reply(j, id), Message::Reply(r))
                 if r.id.as_str() == id && r.junction as usize == *j =>

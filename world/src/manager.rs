@@ -9,9 +9,9 @@
 //! 1. takes the requests due by `k`, through the run's fault model (each
 //!    vehicle's link to the manager, [`Channel`]) — in lockstep, those
 //!    stamped `k − 1 − delay` and earlier;
-//! 2. forgets the reservations whose every zone is left, and handles the
-//!    requests in a fixed order (stamp, then vehicle), first come first
-//!    served ([`Manager::handle`]);
+//! 2. frees the bookings of the vehicles that said Done, forgets those
+//!    overdue for long, and handles the requests in a fixed order (stamp,
+//!    then vehicle), first come first served ([`Manager::handle`]);
 //! 3. publishes each reply, then its word that tick `k` is handled
 //!    (`reserve/<j>/ready`).
 //!
@@ -24,8 +24,9 @@
 //! reaches its vehicle before the vehicle's tick `k + 1`, where (its delay
 //! permitting) it is due.
 //!
-//! Its record: every request and its answer, and every reservation that
-//! expired (`"expired": true`), in `managers/<j>.jsonl`, its
+//! Its record: every request and its answer, every booking freed by its
+//! vehicle's Done (`"done": true`) and every one that expired
+//! (`"expired": true`), in `managers/<j>.jsonl`, its
 //! counts in `managers/<j>.json`, and the faults it injected on requests
 //! in `agents/manager-<j>.faults.jsonl` (merged into the run's events with
 //! the agents').
@@ -42,7 +43,7 @@ use etiquette_common::channel::Channel;
 use etiquette_common::keys::{Family, Keys};
 use etiquette_common::reservation::{junctions, manager_name, passages, Manager, Passage};
 use etiquette_common::run::{Manifest, RunRoad};
-use etiquette_common::wire::{self, Message, Reply, Request, Tick};
+use etiquette_common::wire::{self, Done, Message, Reply, Request, Tick};
 use etiquette_common::VehicleId;
 use serde_json::json;
 use tokio::sync::mpsc;
@@ -66,9 +67,37 @@ pub struct ManagerConfig {
 /// the checks (each with its vehicle's passage), and the rejected ones by
 /// cause.
 struct Inbox {
-    channel: Channel<(Request, Passage)>,
+    channel: Channel<Inbound>,
     rejected: BTreeMap<String, u64>,
     received: u64,
+}
+
+/// A vehicle's word to its manager that passed the checks.
+#[derive(Clone, Debug)]
+enum Inbound {
+    /// A request, with the vehicle's passage.
+    Ask(Request, Passage),
+    /// Out of the junction.
+    Done(Done),
+}
+
+/// Whether a message of vehicle `id` about `junction`, heard on `key`,
+/// came on that vehicle's own request key of this manager's junction.
+fn on_own_key(
+    key: &str,
+    id: &VehicleId,
+    about: u32,
+    keys: &Keys,
+    junction: usize,
+) -> Result<(), &'static str> {
+    match keys.family(key) {
+        Some(Family::Request(j, of))
+            if j == junction && of == id.as_str() && about as usize == junction =>
+        {
+            Ok(())
+        }
+        _ => Err("forged_id"),
+    }
 }
 
 /// Whether `req`, heard on `key`, is a request this manager can book: on
@@ -83,11 +112,7 @@ fn check<'a>(
     passages: &'a [Vec<Passage>],
     v_max: f64,
 ) -> Result<&'a Passage, &'static str> {
-    match keys.family(key) {
-        Some(Family::Request(j, id))
-            if j == junction && id == req.id.as_str() && req.junction as usize == junction => {}
-        _ => return Err("forged_id"),
-    }
+    on_own_key(key, &req.id, req.junction, keys, junction)?;
     let route = *route_of.get(&req.id).ok_or("unknown_vehicle")?;
     let passage = passages
         .get(route)
@@ -169,10 +194,28 @@ pub async fn run_manager(
                             let mut fields = serde_json::Map::new();
                             fields.insert("message".into(), json!("request"));
                             fields.insert("request_k".into(), json!(k));
-                            ib.channel
-                                .admit((req, passage), &id, &link, k, Instant::now(), fields);
+                            let ask = Inbound::Ask(req, passage);
+                            ib.channel.admit(ask, &id, &link, k, Instant::now(), fields);
                             return;
                         }
+                        Err(cause) => cause,
+                    }
+                }
+                Ok(Message::Done(done)) => {
+                    let known = rs.contains_key(&done.id);
+                    match on_own_key(key, &done.id, done.junction, &ks, j) {
+                        Ok(()) if known => {
+                            let (id, k) = (done.id.clone(), done.k);
+                            let link = VehicleId::new(format!("{id}@reserve"));
+                            let mut fields = serde_json::Map::new();
+                            fields.insert("message".into(), json!("done"));
+                            fields.insert("done_k".into(), json!(k));
+                            let word = Inbound::Done(done);
+                            ib.channel
+                                .admit(word, &id, &link, k, Instant::now(), fields);
+                            return;
+                        }
+                        Ok(()) => "unknown_vehicle",
                         Err(cause) => cause,
                     }
                 }
@@ -227,7 +270,7 @@ pub async fn run_manager(
             _ = &mut shutdown => break,
         };
         ticks += 1;
-        let (mut due, faults) = {
+        let (due, faults) = {
             let mut ib = inbox
                 .lock()
                 .map_err(|_| WorldError::Bus("manager inbox poisoned".into()))?;
@@ -239,7 +282,26 @@ pub async fn run_manager(
             f["t"] = json!(tick.t);
             writeln!(faults_out, "{f}")?;
         }
-        due.sort_by(|(a, _), (b, _)| a.k.cmp(&b.k).then_with(|| a.id.cmp(&b.id)));
+        // first the Done words (in a fixed order), then the bookings
+        // overdue for long, then the requests by (stamp, vehicle)
+        let (mut dones, mut asks) = (Vec::new(), Vec::new());
+        for word in due {
+            match word {
+                Inbound::Done(d) => dones.push(d),
+                Inbound::Ask(req, passage) => asks.push((req, passage)),
+            }
+        }
+        dones.sort_by(|a, b| a.k.cmp(&b.k).then_with(|| a.id.cmp(&b.id)));
+        for d in dones {
+            if book.done(&d.id, d.request_k) {
+                writeln!(
+                    audit,
+                    "{}",
+                    json!({"k": tick.k, "t": tick.t, "id": d.id, "request_k": d.request_k, "done": true})
+                )?;
+            }
+        }
+        asks.sort_by(|(a, _), (b, _)| a.k.cmp(&b.k).then_with(|| a.id.cmp(&b.id)));
         for id in book.expire(tick.t) {
             writeln!(
                 audit,
@@ -247,8 +309,8 @@ pub async fn run_manager(
                 json!({"k": tick.k, "t": tick.t, "id": id, "expired": true})
             )?;
         }
-        for (req, passage) in due {
-            let ok = book.handle(&req.id, &passage, req.arrive_s, req.speed_mps, &p);
+        for (req, passage) in asks {
+            let ok = book.handle(&req, &passage, tick.t, &p);
             if ok {
                 granted += 1;
             } else {

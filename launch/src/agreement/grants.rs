@@ -11,7 +11,8 @@
 //! - **The manager's book** (`managers/<j>.jsonl`): after it handles a
 //!   request at tick `m`, the vehicle holds the booking of that request
 //!   (`granted: true`) or none (a rejection cancels the earlier booking);
-//!   an `expired` line ends the booking at `m`. The book as it stands
+//!   a `done` line (its vehicle said it is out) or an `expired` one (overdue
+//!   for long) ends the booking at `m`. The book as it stands
 //!   after tick `m` is what the vehicle can know at `m + 1` at the
 //!   earliest (a reply of `m` is due at `m + 1`, [`crate::agreement`]'s
 //!   ticks are the agents'), so it is judged against the vehicle at
@@ -96,7 +97,8 @@ pub fn measure_grants(managers: &[(usize, Vec<Value>)], events: &[Value]) -> Gra
                 continue;
             };
             last_k = last_k.max(k);
-            let holds = if l.get("expired").and_then(Value::as_bool) == Some(true) {
+            let flag = |f: &str| l.get(f).and_then(Value::as_bool) == Some(true);
+            let holds = if flag("expired") || flag("done") {
                 Holds::Nothing
             } else {
                 match (l.get("granted").and_then(Value::as_bool), u(l, "request_k")) {
