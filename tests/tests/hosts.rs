@@ -18,7 +18,7 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::Duration;
 
-use support::{etiquette, free_port, repo, scratch, summary, BIN, RUN_DEADLINE};
+use support::{etiquette, free_port, leftovers, repo, scratch, summary, BIN, RUN_DEADLINE};
 
 /// How long a router may take to say it listens, or a shard to start.
 const UP_DEADLINE: Duration = Duration::from_secs(60);
@@ -423,6 +423,21 @@ fn a_shard_that_never_comes_is_reported() {
         assert!(cause.contains("never declared"), "{v}: {cause}");
     }
     assert!(parts[0].join("report.html").exists());
+    // shard 2 comes after the run is over: it hears no world's clock, and
+    // says so within three agent timeouts instead of waiting for ever
+    let late = dir.join("shard2-late");
+    let (s2, rx2) = shard(&hosts, 2, &scenario, &id, &late, &quick);
+    assert_eq!(finish(s2, "late shard 2"), Some(2), "no run to join");
+    let said: Vec<String> = rx2.iter().collect();
+    assert!(
+        said.iter().any(|l| l.contains("no clock from the world")
+            && l.contains("is not on this bus, or its run has already ended")),
+        "the late shard says why: {said:?}"
+    );
+    assert!(
+        leftovers(late.to_str().unwrap()).is_empty(),
+        "its agents were reaped"
+    );
 }
 
 #[test]

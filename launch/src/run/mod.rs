@@ -505,11 +505,18 @@ pub async fn run(
     reap_timer.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let own = mine.iter().filter(|&&m| m).count();
     let mut progress = Progress::new(scenario.end_s(), own, opts.progress);
+    // a shard without the world waits this long for the world's clock: the
+    // world waits as long as the agent timeout for every first agent, on
+    // every shard, so the shards start within that of each other
+    let clock_wait = opts.agent_timeout * 3;
+    let no_clock_by = tokio::time::Instant::now() + clock_wait;
+    let mut heard_clock = false;
     let world_status = loop {
         tokio::select! {
             status = wait_world(&mut world) => break status.map_err(|e| e.to_string()),
             t = trx.recv() => {
                 let Some(t) = t else { continue };
+                heard_clock = true;
                 last_t = t;
                 progress.update(t, agents.len(), spawned_count - agents.len(), &run_dir);
                 if let Err(e) = spawn_due(t, &queues, &mut agents, &mut spawned, &mut spawned_count) {
@@ -572,6 +579,16 @@ pub async fn run(
             _ = reap_timer.tick() => reap(last_t, &mut agents, &mut fault_events, &mut died),
             // a shard without the world: shard 0 says when the world ended
             _ = over_rx.recv(), if world.is_none() => break Ok(std::process::ExitStatus::default()),
+            // ... and one that never hears the world's clock has no run to
+            // join (shard 0 not on this bus, or its run already over)
+            _ = tokio::time::sleep_until(no_clock_by), if world.is_none() && !heard_clock => {
+                kill_all(&mut agents).await;
+                break Err(format!(
+                    "no clock from the world within {:.0} s (three times the agent timeout): shard 0 of run {:?} is not on this bus, or its run has already ended",
+                    clock_wait.as_secs_f64(),
+                    prefix
+                ));
+            }
             _ = &mut shutdown => {
                 stop_world(&mut world).await;
                 kill_all(&mut agents).await;
