@@ -14,16 +14,27 @@ use std::path::Path;
 use serde_json::Value;
 use support::{etiquette, repo, scratch, summary, RUN_DEADLINE};
 
-/// The smoke scenario's flows with a mixed population and impatience.
-fn mixed_smoke(dir: &Path) -> std::path::PathBuf {
+/// The smoke scenario as `name`, with the `[drivers]` section `drivers`,
+/// written into `dir`.
+fn smoke_with_drivers(dir: &Path, name: &str, drivers: &str) -> std::path::PathBuf {
     let smoke = std::fs::read_to_string(repo().join("scenarios/cross-smoke.toml")).unwrap();
-    let text = smoke.replace("name = \"cross-smoke\"", "name = \"cross-smoke-mixed\"")
-        + "\n[drivers]\nimpatience_per_s = 0.05\n\n\
-           [[drivers.classes]]\nname = \"defensive\"\nshare = 0.4\nxi = -0.4\n\n\
-           [[drivers.classes]]\nname = \"aggressive\"\nshare = 0.6\nxi = 0.4\n";
-    let path = dir.join("mixed.toml");
+    let text = smoke.replace("name = \"cross-smoke\"", &format!("name = \"{name}\""))
+        + "\n[drivers]\n"
+        + drivers;
+    let path = dir.join(format!("{name}.toml"));
     std::fs::write(&path, text).unwrap();
     path
+}
+
+/// The smoke scenario's flows with a mixed population and impatience.
+fn mixed_smoke(dir: &Path) -> std::path::PathBuf {
+    smoke_with_drivers(
+        dir,
+        "cross-smoke-mixed",
+        "impatience_per_s = 0.05\n\n\
+         [[drivers.classes]]\nname = \"defensive\"\nshare = 0.4\nxi = -0.4\n\n\
+         [[drivers.classes]]\nname = \"aggressive\"\nshare = 0.6\nxi = 0.4\n",
+    )
 }
 
 fn read_jsonl(path: &Path) -> Vec<Value> {
@@ -102,6 +113,36 @@ fn a_mixed_population_is_safe_leaves_and_each_agent_gives_the_others_the_same_sl
             "{c}"
         );
     }
+    // on the crossing timeline, a badge over each crossing of a driver
+    // unlike the others' assumption (the mean ξ, 0.08, fits nobody here):
+    // filled for the aggressive (0.4), a ring for the defensive (−0.4)
+    let drivers: Value =
+        serde_json::from_slice(&std::fs::read(out_dir.join("drivers.json")).unwrap()).unwrap();
+    let events = read_jsonl(&out_dir.join("events.jsonl"));
+    let mut badges = 0;
+    for d in drivers["drivers"].as_array().unwrap() {
+        let id = d["id"].as_str().unwrap();
+        let crossings = events
+            .iter()
+            .filter(|e| e["event"] == "enter_zone" && e["id"] == id)
+            .count();
+        let class = match d["class"].as_str().unwrap() {
+            "aggressive" => "driver bolder",
+            "defensive" => "driver milder",
+            other => panic!("{id}: class {other}"),
+        };
+        let badge = format!(r#"<circle class="{class}" data-id="{id}""#);
+        assert_eq!(report.matches(&badge).count(), crossings, "{id} ({class})");
+        badges += crossings;
+    }
+    assert!(badges > 0, "no crossing to mark");
+    // and every disagreement episode is one of drivers unlike the assumption
+    let episodes = s["disagreement_episodes"].as_array().unwrap().len();
+    assert_eq!(
+        report.matches(r#"class="episode heterogeneity""#).count(),
+        episodes
+    );
+    assert_eq!(report.matches(r#"class="episode""#).count(), 0);
 
     // Every audit line lists the slack its agent gave each coupled
     // vehicle. At one tick, two agents give a third vehicle the same slack
@@ -210,4 +251,49 @@ fn impatience_bounds_the_delay_of_an_approach_least_action_starves() {
         "impatience bounds it: {impatient} against {patient}"
     );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The smoke scenario with half its drivers aggressive (ξ 1) and half
+/// defensive (ξ −1): each agent assumes the mean, 0, for the others.
+fn unlike_smoke(dir: &Path) -> std::path::PathBuf {
+    smoke_with_drivers(
+        dir,
+        "cross-smoke-unlike",
+        "\n[[drivers.classes]]\nname = \"defensive\"\nshare = 0.5\nxi = -1.0\n\n\
+         [[drivers.classes]]\nname = \"aggressive\"\nshare = 0.5\nxi = 1.0\n",
+    )
+}
+
+#[test]
+fn the_report_marks_the_disagreements_of_drivers_unlike_the_assumption() {
+    let dir = scratch("drivers-unlike");
+    let scenario = unlike_smoke(&dir);
+    let out_dir = dir.join("run");
+    let out = etiquette(
+        &[
+            "run",
+            scenario.to_str().unwrap(),
+            "--seed",
+            "12",
+            "--out",
+            out_dir.to_str().unwrap(),
+        ],
+        RUN_DEADLINE,
+    );
+    let s = summary(&out_dir);
+    assert_eq!(s["violations"], 0, "{s}");
+    // private ξ far from the mean: the agents disagree (seed 12: 30
+    // episodes, pairwise agreement 0.76)
+    let episodes = s["disagreement_episodes"].as_array().unwrap();
+    assert!(!episodes.is_empty(), "{:?}: {s}", out.status);
+    let report = std::fs::read_to_string(out_dir.join("report.html")).unwrap();
+    // every one of them is drawn as heterogeneity's, none as a plain one,
+    // and each tooltip says whose private ξ it was
+    assert_eq!(
+        report.matches(r#"class="episode heterogeneity""#).count(),
+        episodes.len()
+    );
+    assert_eq!(report.matches(r#"class="episode""#).count(), 0);
+    assert!(report.contains("heterogeneity: v"));
+    assert!(report.contains("drove as aggressive (private ξ +1.00; the others assumed +0.00)"));
 }

@@ -16,6 +16,14 @@ use crate::summary::free_pace_delays;
 const ZONE_FILL: &str = "#f4a6a6";
 /// Red of ε and of violations.
 const ALARM: &str = "#c00000";
+
+/// A disagreement episode one of whose pair drove by a private ξ other than
+/// the one everybody assumed for it.
+const UNLIKE_EPISODE: &str = "#ff7f00";
+
+/// A driver more aggressive than the others assumed (ξ above the mean):
+/// a filled badge; more defensive: a ring.
+const UNLIKE_DRIVER: &str = "#6a3d9a";
 /// Separation above this (m) is drawn at the top of its chart: what matters
 /// is how close the closest pair came, not how far apart a lone pair was.
 pub const SEPARATION_CAP_M: f64 = 25.0;
@@ -81,17 +89,42 @@ pub fn timeline(rec: &RunRecord) -> String {
     // Disagreement episodes first, under the vehicles' marks.
     let episodes = episodes(rec);
     let tick_s = rec.manifest.scenario.params.tick_s;
+    let mut unlike_episodes = 0;
     for ep in episodes.iter().filter(|e| e.point < points) {
+        // one of the pair drove by a ξ the other did not know
+        let private: Vec<String> = [&ep.a, &ep.b]
+            .into_iter()
+            .filter_map(|id| {
+                rec.unlike(id).map(|(class, xi)| {
+                    format!(
+                        "{id} drove as {} (private ξ {xi:+.2}; the others assumed {:+.2})",
+                        class_name(class, xi, rec.assumed_xi),
+                        rec.assumed_xi
+                    )
+                })
+            })
+            .collect();
+        let (fill, class, tip) = if private.is_empty() {
+            (ALARM, "episode", describe(ep))
+        } else {
+            unlike_episodes += 1;
+            (
+                UNLIKE_EPISODE,
+                "episode heterogeneity",
+                format!("{}; heterogeneity: {}", describe(ep), private.join("; ")),
+            )
+        };
         c.bar(
             ep.first_t,
             ep.last_t + tick_s,
             track(ep.point as u64),
             half + 3.0,
-            ALARM,
-            "episode",
-            &describe(ep),
+            fill,
+            class,
+            &tip,
         );
     }
+    let (mut bolder, mut milder) = (0usize, 0usize);
     let mut per_approach: BTreeMap<usize, usize> = BTreeMap::new();
     for a in &rec.manifest.demand {
         let id = a.id.as_str();
@@ -99,6 +132,19 @@ pub fn timeline(rec: &RunRecord) -> String {
         *per_approach.entry(rec.approach(a.route_index)).or_default() += 1;
         let first_cross = crossings.get(id).and_then(|v| v.first()).copied();
         let top = points as f64;
+        // a driver unlike the others' assumption: named in every tooltip,
+        // and a badge over each of its crossings
+        let unlike = rec.unlike(id).map(|(class, xi)| {
+            let bold = xi > rec.assumed_xi;
+            if bold {
+                bolder += 1;
+            } else {
+                milder += 1;
+            }
+            let name = class_name(class, xi, rec.assumed_xi);
+            (bold, format!("; driver {name}, private ξ {xi:+.2}"))
+        });
+        let driver = unlike.as_ref().map_or("", |(_, d)| d.as_str());
         match spawn.get(id) {
             Some(&t) => {
                 if let Some((tc, p)) = first_cross {
@@ -117,7 +163,7 @@ pub fn timeline(rec: &RunRecord) -> String {
                     colour,
                     id,
                     &format!(
-                        "{id} ({}) entered at {t:.1} s (arrived {:.1} s, {:.2} m/s)",
+                        "{id} ({}) entered at {t:.1} s (arrived {:.1} s, {:.2} m/s){driver}",
                         a.route, a.time_s, a.speed_mps
                     ),
                 );
@@ -136,17 +182,20 @@ pub fn timeline(rec: &RunRecord) -> String {
         }
         for &(t, point) in crossings.get(id).into_iter().flatten() {
             let at = point.map_or(String::new(), |p| format!(" of point {p}"));
-            c.tick_mark(
-                t,
-                track(point.unwrap_or(0)),
-                half,
-                colour,
-                id,
-                &format!(
-                    "{id} ({}) entered the conflict zone{at} at {t:.1} s",
-                    a.route
-                ),
+            let tip = format!(
+                "{id} ({}) entered the conflict zone{at} at {t:.1} s{driver}",
+                a.route
             );
+            let y = track(point.unwrap_or(0));
+            c.tick_mark(t, y, half, colour, id, &tip);
+            if let Some((bold, _)) = &unlike {
+                let class = if *bold {
+                    "driver bolder"
+                } else {
+                    "driver milder"
+                };
+                c.badge(t, y, half + 3.5, 2.6, UNLIKE_DRIVER, *bold, class, id, &tip);
+            }
         }
     }
     for (ap, n) in per_approach {
@@ -156,7 +205,30 @@ pub fn timeline(rec: &RunRecord) -> String {
         );
     }
     if !episodes.is_empty() {
-        c.legend(ALARM, &format!("disagreement episode ({})", episodes.len()));
+        let plain = episodes.len() - unlike_episodes;
+        c.legend(ALARM, &format!("disagreement episode ({plain})"));
+    }
+    if unlike_episodes > 0 {
+        c.legend(
+            UNLIKE_EPISODE,
+            &format!("disagreement episode with a driver unlike the others' assumption ({unlike_episodes})"),
+        );
+    }
+    if bolder > 0 {
+        c.legend(
+            UNLIKE_DRIVER,
+            &format!(
+                "● over a crossing: a driver bolder than assumed, ξ above the mean ({bolder})"
+            ),
+        );
+    }
+    if milder > 0 {
+        c.legend(
+            UNLIKE_DRIVER,
+            &format!(
+                "○ over a crossing: a driver milder than assumed, ξ below the mean ({milder})"
+            ),
+        );
     }
     if rec
         .manifest
@@ -167,6 +239,20 @@ pub fn timeline(rec: &RunRecord) -> String {
         c.legend("#999999", "never entered (queued at the end)");
     }
     c.finish()
+}
+
+/// A driver's name in the report: its class where the scenario names
+/// classes, else whether it is bolder or milder than assumed.
+fn class_name(class: &str, xi: f64, assumed: f64) -> String {
+    match class {
+        "" => (if xi > assumed {
+            "bolder than assumed"
+        } else {
+            "milder than assumed"
+        })
+        .to_owned(),
+        c => c.to_owned(),
+    }
 }
 
 /// An episode's tooltip: the pair, the point, the time and the two

@@ -86,6 +86,11 @@ pub struct RunRecord {
     /// `agents/<id>.jsonl`: each agent's decisions, by vehicle id (empty
     /// when the directory is absent).
     pub decisions: BTreeMap<String, Vec<Map<String, Value>>>,
+    /// `drivers.json`: each vehicle's driver class and private ξ, which
+    /// only its own agent knew (empty in records older than it).
+    pub drivers: BTreeMap<String, (String, f64)>,
+    /// The ξ every agent assumed for the others: the population's mean.
+    pub assumed_xi: f64,
     /// Each route's approach: routes that start on the same edge come in
     /// by the same approach (the cross has one route per approach; a
     /// roundabout's arm starts several).
@@ -329,7 +334,14 @@ impl RunRecord {
         }
         let network = manifest.scenario.build_network().ok().map(|(n, _)| n);
         let (approach_of, approaches) = approaches(&road, network.as_ref());
+        let drivers = read_drivers(&dir.join("drivers.json"))?;
+        let assumed_xi = manifest
+            .scenario
+            .drivers
+            .mean_xi(manifest.scenario.params.xi);
         Ok(Self {
+            drivers,
+            assumed_xi,
             approach_of,
             approaches,
             dir: dir.to_owned(),
@@ -340,6 +352,15 @@ impl RunRecord {
             events,
             decisions,
         })
+    }
+
+    /// Vehicle `id`'s driver, if it is not what the others assumed: its
+    /// class and private ξ.
+    pub fn unlike(&self, id: &str) -> Option<(&str, f64)> {
+        self.drivers
+            .get(id)
+            .filter(|(_, xi)| (xi - self.assumed_xi).abs() > 1e-9)
+            .map(|(c, xi)| (c.as_str(), *xi))
     }
 
     /// The name of route `r` (its index when out of range).
@@ -386,6 +407,35 @@ impl RunRecord {
     pub fn events_of<'a>(&'a self, kind: &'a str) -> impl Iterator<Item = &'a Event> + 'a {
         self.events.iter().filter(move |e| e.kind == kind)
     }
+}
+
+/// `drivers.json` (`{"drivers": [{"id", "class", "xi"}, ...]}`): absent in
+/// records older than it (then empty); malformed, an error naming it.
+fn read_drivers(path: &Path) -> Result<BTreeMap<String, (String, f64)>, ReportError> {
+    if !path.exists() {
+        return Ok(BTreeMap::new());
+    }
+    let v: Value = serde_json::from_str(&read_text(path)?)
+        .map_err(|e| malformed(path, None, e.to_string()))?;
+    let list = v
+        .get("drivers")
+        .and_then(Value::as_array)
+        .ok_or_else(|| malformed(path, None, "no `drivers` array"))?;
+    let mut out = BTreeMap::new();
+    for (i, d) in list.iter().enumerate() {
+        let field = |f: &str| malformed(path, None, format!("drivers[{i}]: no `{f}`"));
+        let id = d
+            .get("id")
+            .and_then(Value::as_str)
+            .ok_or_else(|| field("id"))?;
+        let class = d.get("class").and_then(Value::as_str).unwrap_or("");
+        let xi = d
+            .get("xi")
+            .and_then(Value::as_f64)
+            .ok_or_else(|| field("xi"))?;
+        out.insert(id.to_owned(), (class.to_owned(), xi));
+    }
+    Ok(out)
 }
 
 #[cfg(test)]

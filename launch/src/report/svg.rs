@@ -298,6 +298,37 @@ impl Chart {
         );
     }
 
+    /// A badge `dy_px` above data `(x, y)`: a dot of radius `r`, filled or
+    /// a ring, with a class, its vehicle's id and a tooltip.
+    #[allow(clippy::too_many_arguments)]
+    pub fn badge(
+        &mut self,
+        x: f64,
+        y: f64,
+        dy_px: f64,
+        r: f64,
+        colour: &str,
+        filled: bool,
+        class: &str,
+        id: &str,
+        title: &str,
+    ) {
+        let paint = if filled {
+            format!(r#"fill="{colour}""#)
+        } else {
+            format!(r#"fill="none" stroke="{colour}" stroke-width="1.4""#)
+        };
+        let _ = write!(
+            self.body,
+            r#"<circle class="{}" data-id="{}" cx="{:.1}" cy="{:.1}" r="{r}" {paint}><title>{}</title></circle>"#,
+            esc(class),
+            esc(id),
+            self.px(x),
+            self.py(y) - dy_px,
+            esc(title)
+        );
+    }
+
     /// A dot at data `(x, y)` with a tooltip.
     pub fn dot(&mut self, x: f64, y: f64, r: f64, colour: &str, title: &str) {
         let _ = write!(
