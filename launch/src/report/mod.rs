@@ -225,10 +225,16 @@ fn verdict(summary: &serde_json::Map<String, Value>) -> (&'static str, bool) {
         .get("outcome")
         .and_then(|o| serde_json::from_value::<crate::outcome::Outcome>(o.clone()).ok())
     {
-        let policy = summary.get("policy").and_then(Value::as_str).unwrap_or("");
-        let pairwise = summary.get("pairwise_agreement").and_then(Value::as_f64);
-        let vehicles = summary.get("vehicles").and_then(Value::as_u64).unwrap_or(0);
-        let words = crate::outcome::headline(o, pairwise, vehicles as usize, policy);
+        // the verdict's own words, where the record has the per-tick
+        // figures they are chosen by (older records: the outcome's)
+        let words = match summary.get("pairwise_agreement") {
+            Some(pairwise) => {
+                let policy = summary.get("policy").and_then(Value::as_str).unwrap_or("");
+                let vehicles = summary.get("vehicles").and_then(Value::as_u64).unwrap_or(0);
+                crate::outcome::headline(o, pairwise.as_f64(), vehicles as usize, policy)
+            }
+            None => o.headline(),
+        };
         return (words, o == crate::outcome::Outcome::Ok);
     }
     // a record from before outcomes: safety and agreement only

@@ -608,7 +608,13 @@ pub fn render_sweep(sweep: &Sweep, dir: &Path) -> String {
         ns = seeds.len(),
     );
     for &m in shown.iter().filter(|&&m| METRICS[m].title.is_some()) {
-        for (p, cells) in &by_policy {
+        // a policy without the metric in any cell has no map of it (no
+        // grant agreement under least action, no pairwise one under
+        // reservation)
+        for (p, cells) in by_policy
+            .iter()
+            .filter(|(_, cells)| cells.values().any(|c| c.values[m].is_some()))
+        {
             h.push_str(&heat_map(m, cells, &drops, &delays, several.then_some(*p)));
         }
     }
@@ -759,6 +765,28 @@ mod tests {
         assert!(!page.contains("heat-group_agreement"));
         assert!(!page.contains("disagreement_episodes"));
         assert!(!page.contains("http://") && !page.contains("https://"));
+    }
+
+    #[test]
+    fn a_policy_maps_only_the_metrics_it_has() {
+        let csv = "policy,drop,delay,seed,violations,commit_agreement,pairwise_agreement,grant_agreement,throughput_veh_h,mean_delay_s,min_separation_m\n\
+                   least-action,0,0,1,0,1.0,0.99,,800,10.0,2.0\n\
+                   reservation,0,0,1,0,,,0.97,500,30.0,1.5\n";
+        let sweep = parse_sweep(csv, Path::new("sweep.csv")).unwrap();
+        let page = render_sweep(&sweep, Path::new("sweeps/x"));
+        for (map, shown) in [
+            ("pairwise_agreement-least-action", true),
+            ("pairwise_agreement-reservation", false),
+            ("grant_agreement-reservation", true),
+            ("grant_agreement-least-action", false),
+            ("throughput_veh_h-reservation", true),
+        ] {
+            assert_eq!(
+                page.contains(&format!(r#"id="heat-{map}""#)),
+                shown,
+                "{map}"
+            );
+        }
     }
 
     #[test]
