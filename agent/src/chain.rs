@@ -68,6 +68,25 @@ pub(crate) fn next_chain<'z>(
 /// is delayed, and whether a later zone of the chain holds it back further
 /// than the head's own order does; `None` without an order at the head or
 /// a feasible plan.
+/// The parameters of head zone `h` (its own half-length) and the
+/// vehicle's approach to it from its published state `own`.
+pub(crate) fn head_approach(
+    h: &RouteZone,
+    own: &Beacon,
+    road: &RunRoad,
+    p: &Params,
+) -> (Params, Approach) {
+    let zone_p = Params {
+        zone_half_m: road.points[h.zone].half_m,
+        ..*p
+    };
+    let ap = Approach {
+        entry_m: h.member.entry - own.s,
+        speed_mps: own.v.clamp(0.0, p.v_max_mps),
+    };
+    (zone_p, ap)
+}
+
 pub(crate) fn ordered_plan(
     chain: &[RouteZone],
     decisions: &[(RouteZone, Decision)],
@@ -82,14 +101,7 @@ pub(crate) fn ordered_plan(
         .iter()
         .map(|(z, d)| d.t_req - (z.member.line - hz.member.entry).max(0.0) / p.v_max_mps)
         .fold(hd.t_req, f64::max);
-    let zone_p = Params {
-        zone_half_m: road.points[hz.zone].half_m,
-        ..*p
-    };
-    let ap = Approach {
-        entry_m: hz.member.entry - own.s,
-        speed_mps: own.v.clamp(0.0, p.v_max_mps),
-    };
+    let (zone_p, ap) = head_approach(hz, own, road, p);
     let plan = if need <= hd.plan.t_in + 1e-9 {
         hd.plan
     } else {

@@ -423,14 +423,7 @@ pub fn granted_plan(
     if !ps.zones.iter().any(|z| z.zone == h.zone) {
         return None;
     }
-    let zone_p = Params {
-        zone_half_m: road.points[h.zone].half_m,
-        ..*p
-    };
-    let ap = Approach {
-        entry_m: h.member.entry - own.s,
-        speed_mps: own.v.clamp(0.0, p.v_max_mps),
-    };
+    let (zone_p, ap) = crate::chain::head_approach(h, own, road, p);
     let need = if own.s < ps.line {
         arrive_s - t0 + (h.member.entry - ps.line).max(0.0) / p.v_max_mps
     } else {

@@ -347,21 +347,18 @@ const NO_CONFIG_IN_LOGS: &str = "zenoh::api=warn";
 
 /// Warnings only: a sweep's progress lines are what a person reads.
 fn init_tracing_quiet() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
-        tracing_subscriber::EnvFilter::new("warn,zenoh=error,zenoh::net::routing::hat=off")
-    });
-    let filter = filter.add_directive(NO_CONFIG_IN_LOGS.parse().expect("a valid directive"));
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .with_ansi(false)
-        .try_init();
+    init_tracing_with("warn,zenoh=error,zenoh::net::routing::hat=off");
 }
 
 fn init_tracing() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
-        tracing_subscriber::EnvFilter::new("info,zenoh=warn,zenoh::net::routing::hat=off")
-    });
+    init_tracing_with("info,zenoh=warn,zenoh::net::routing::hat=off");
+}
+
+/// Logs to stderr at `default` unless `RUST_LOG` says otherwise, never
+/// zenoh's configuration.
+fn init_tracing_with(default: &str) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
     let filter = filter.add_directive(NO_CONFIG_IN_LOGS.parse().expect("a valid directive"));
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
