@@ -30,7 +30,10 @@
 //!
 //! Out of a junction it held a grant for, it says Done there
 //! ([`DONE_REPEATS`] times, [`DONE_EVERY_TICKS`] apart), and its manager
-//! frees the booking.
+//! frees the booking. It says the same of a booking it gives up: a missed
+//! grant, or a request that timed out (its reply, lost, may have been a
+//! grant) — AIM's cancel. Without it, a missed grant's booking stood,
+//! overdue, in the others' way until the vehicle asked again.
 //!
 //! Its record: a `reservation` event (junction, `request_k`) for each grant,
 //! rejection, missed grant and timeout, and a `released` one when it is out
@@ -198,10 +201,15 @@ impl Reserver {
     /// of them when it is past every one), at tick `k`: the vehicle is out
     /// of those, holds nothing there any more, and will say Done.
     fn release_before(&mut self, k: u64, current: Option<usize>) {
-        for (&i, ask) in &self.asks {
-            let Ask::Granted { request_k, .. } = *ask else {
-                continue;
-            };
+        let granted: Vec<(usize, u64)> = self
+            .asks
+            .iter()
+            .filter_map(|(&i, ask)| match *ask {
+                Ask::Granted { request_k, .. } => Some((i, request_k)),
+                _ => None,
+            })
+            .collect();
+        for (i, request_k) in granted {
             if current.is_some_and(|c| i >= c) || !self.released.insert(i) {
                 continue;
             }
@@ -212,14 +220,23 @@ impl Reserver {
                 "event": "reservation", "id": self.me, "junction": junction,
                 "action": "released", "request_k": request_k,
             }));
-            let done = Done {
-                id: self.me.clone(),
-                k,
-                junction: junction as u32,
-                request_k,
-            };
-            self.dones.push((done, DONE_REPEATS, k));
+            self.say_done(k, junction, request_k);
         }
+    }
+
+    /// Queues the Done for its request of `request_k` at `junction`, said
+    /// from tick `k` on: out of the junction, or giving up a booking it
+    /// will not use (a missed grant, or a request whose reply never came
+    /// and may have been a grant; AIM's cancel). A Done for a request that
+    /// was never booked, or was since replaced, frees nothing.
+    fn say_done(&mut self, k: u64, junction: usize, request_k: u64) {
+        let done = Done {
+            id: self.me.clone(),
+            k,
+            junction: junction as u32,
+            request_k,
+        };
+        self.dones.push((done, DONE_REPEATS, k));
     }
 
     /// The Done words due at tick `k`, stamped `k`.
@@ -333,6 +350,7 @@ impl Reserver {
                     "event": "reservation", "id": self.me, "junction": junction,
                     "action": "missed", "request_k": request_k, "arrive_s": arrive_s,
                 }));
+                self.say_done(k, junction, request_k);
                 ask = Ask::Idle { next_k: k };
             }
         }
@@ -351,6 +369,7 @@ impl Reserver {
                     "event": "reservation", "id": self.me, "junction": junction,
                     "action": "timeout", "request_k": request_k,
                 }));
+                self.say_done(k, junction, request_k);
                 self.timeout_ticks =
                     (self.timeout_ticks + TIMEOUT_STEP_TICKS).min(MAX_TIMEOUT_TICKS);
                 ask = Ask::Idle { next_k: k };
@@ -385,6 +404,8 @@ impl Reserver {
             }
         }
         self.asks.insert(i, ask);
+        // a booking given up this tick is cancelled this tick
+        out.extend(self.due_dones(k));
         let granted = match ask {
             Ask::Granted {
                 arrive_s,

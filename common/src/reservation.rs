@@ -41,6 +41,12 @@
 //!   their intervals alone left vehicles inside zones whose slots had been
 //!   granted to others: on `b3d/hwy11`, clean, 599 vehicle-ticks of grants
 //!   their manager no longer booked, one vehicle 27 s past its booking.
+//!   A vehicle says Done too of a booking it gives up (AIM's cancel): a
+//!   grant it missed, or a request that timed out, whose reply, lost, may
+//!   have been a grant. Without it a missed grant's booking stood overdue
+//!   in the others' way until its vehicle asked again (`b3d/hwy06`, clean:
+//!   1 349 vehicle-ticks of bookings their vehicles did not know of; 40
+//!   with it, each a Done in flight).
 
 use std::collections::BTreeMap;
 

@@ -253,19 +253,34 @@ fn a_faulty_reserving_run_is_safe_complete_and_replays_exactly() {
         .lines()
         .map(|l| serde_json::from_str::<Value>(l).unwrap())
         .collect();
-    let lost_grants = events
-        .lines()
-        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
-        .filter(|e| e["event"] == "fault" && e["fault"] == "drop" && e["message"] == "reply")
-        .filter(|e| {
-            book.iter()
-                .any(|b| b["granted"] == true && b["id"] == e["receiver"] && b["k"] == e["reply_k"])
+    let lost: Vec<&Value> = book
+        .iter()
+        .filter(|b| b["granted"] == true)
+        .filter(|b| {
+            events
+                .lines()
+                .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+                .any(|e| {
+                    e["event"] == "fault"
+                        && e["fault"] == "drop"
+                        && e["message"] == "reply"
+                        && e["receiver"] == b["id"]
+                        && e["reply_k"] == b["k"]
+                })
         })
-        .count();
+        .collect();
+    let lost_grants = lost.len();
     assert!(
         lost_grants > 0,
         "no grant was lost: the check below proves nothing"
     );
+    // a vehicle whose request timed out cancels it (AIM's cancel): some
+    // booking its vehicle never heard of is freed by that vehicle's Done
+    let cancelled = lost.iter().any(|g| {
+        book.iter()
+            .any(|b| b["done"] == true && b["id"] == g["id"] && b["request_k"] == g["request_k"])
+    });
+    assert!(cancelled, "no lost grant was cancelled: {lost:?}");
     let unknown = s["grant_disagreement"]["unknown_booking_ticks"]
         .as_u64()
         .unwrap();
