@@ -621,7 +621,15 @@ pub async fn run(
         stop_world(&mut world).await;
     }
     // The world is done: every agent was released; reap them, killing any
-    // that do not exit within the timeout.
+    // that do not exit within the timeout. An agent whose vehicle was still
+    // queued outside the network may have come up after the world's last
+    // word, and would wait for a clock that never comes: it never drove,
+    // so it is stopped, not counted as a failure.
+    let never_entered = |id: &str| {
+        index_of
+            .get(id)
+            .is_some_and(|i| queues.iter().flatten().any(|j| j == i))
+    };
     let deadline = tokio::time::Instant::now() + opts.agent_timeout;
     for (id, c) in agents.iter_mut() {
         match tokio::time::timeout_at(deadline, c.wait()).await {
@@ -630,6 +638,9 @@ pub async fn run(
                 let cause = format!("exited with {status}");
                 fault_events.push(died_event(last_t, scenario.params.tick_s, id, &cause));
                 died.insert(id.clone(), cause);
+            }
+            _ if never_entered(id) => {
+                tracing::info!(id = %id, "the agent of a vehicle still queued outside missed the end of the run: stopped");
             }
             _ => {
                 failures.push(format!("agent {id} did not exit; killed"));
