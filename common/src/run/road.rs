@@ -1,8 +1,4 @@
-//! What every process of a run shares: the manifest and the derived road.
-//!
-//! The launcher writes `manifest.json` into the run directory; the world and
-//! every agent read it, so all of them build the same network, the same
-//! routes and the same conflict zones from the same scenario.
+//! The road of a run, derived alike by every process from the scenario.
 //!
 //! [`RunRoad::new`] turns the routes' pairwise conflicts
 //! ([`crate::road::find_conflicts`]) into the zones every process uses:
@@ -35,108 +31,10 @@
 
 use std::collections::BTreeMap;
 
-use serde::{Deserialize, Serialize};
-
-use crate::consensus::{ConflictPoint, Join, Member, Policy};
+use crate::consensus::{ConflictPoint, Join, Member};
 use crate::road::{ConflictKind, Point, Polyline, RoadLayout, Route, EXTENT_MAX_M};
-use crate::scenario::{Arrival, Scenario};
+use crate::scenario::Scenario;
 use crate::shield;
-
-/// How the world's clock advances.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum ClockMode {
-    /// Wait for every active agent's command before each step: bit-exact
-    /// reproducible.
-    Lockstep,
-    /// Tick at wall-clock rate with each vehicle's latest command.
-    Realtime,
-}
-
-/// Who may speak on a run's bus.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum BusSecurity {
-    /// Per-run credentials for every process and an access-control list,
-    /// default deny: each vehicle speaks only as itself (the default).
-    Secured,
-    /// Open: anyone who reaches the router may publish anything (for
-    /// external routers and tools that bring their own). Runs recorded
-    /// before bus security existed were open, so a manifest without the
-    /// field reads as this.
-    #[default]
-    Insecure,
-}
-
-impl BusSecurity {
-    /// `secured` or `insecure`, as the manifest and the verdict say it.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            BusSecurity::Secured => "secured",
-            BusSecurity::Insecure => "insecure",
-        }
-    }
-}
-
-/// `manifest.json`: the run's inputs.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Manifest {
-    /// The validated scenario.
-    pub scenario: Scenario,
-    /// The seed the demand was drawn from.
-    pub seed: u64,
-    /// The drawn demand, sorted by time.
-    pub demand: Vec<Arrival>,
-    /// The agents' ordering policy.
-    pub policy: Policy,
-    /// The clock mode.
-    pub mode: ClockMode,
-    /// The run's key prefix.
-    pub prefix: String,
-    /// Version of the software that ran it.
-    pub version: String,
-    /// Whether the bus was secured (credentials and an access-control
-    /// list) or open. The credentials themselves are never in the manifest.
-    #[serde(default)]
-    pub bus: BusSecurity,
-}
-
-/// How long (s of simulated time) before its arrival an agent must be up —
-/// its beacon subscriptions declared — before the world lets the clock pass
-/// that point. A beacon can only be heard by subscriptions that existed
-/// when it was sent, and an agent's first decision uses beacons up to the
-/// largest injected delay old; so in lockstep the agent's first snapshot is
-/// complete, and a faulty run replays exactly. At least 2 s.
-pub fn agent_ready_lead_s(m: &Manifest) -> f64 {
-    let f = &m.scenario.faults;
-    let ticks = match m.mode {
-        ClockMode::Lockstep => f.delay + f.jitter + 3.0 + 2.0,
-        ClockMode::Realtime => 0.0,
-    };
-    (ticks * m.scenario.params.tick_s).max(2.0)
-}
-
-/// How many vehicles of one entry lane's queue outside the network have
-/// their agent's process up at once: the queue's head and the two behind
-/// it. A vehicle further back is an entry of the demand, not a process,
-/// until the queue moves up; so a run holds at most this many processes
-/// per entry lane beyond the vehicles in the network, however long the
-/// queue grows when demand exceeds what the junction serves (issue 13).
-/// Three, so that an agent is up for at least two insertions of its lane
-/// before its own (each needs the entrance clear); the world still inserts
-/// a vehicle only once its agent has been wanted for the ready lead
-/// ([`agent_ready_lead_s`]).
-pub const AGENTS_QUEUED_PER_LANE: usize = 3;
-
-/// Whether the agent of an arrival at `arrival_s` is wanted up at time
-/// `t_s`, with `ahead` vehicles of its entry lane ahead of it still outside
-/// the network: it is among the first [`AGENTS_QUEUED_PER_LANE`] of its
-/// lane's queue, and it arrives within `lead_s`. The world waits for the
-/// agents it wants (`lead_s` the ready lead); the launcher spawns them a
-/// margin earlier (the same rule, a longer lead).
-pub fn agent_wanted(arrival_s: f64, ahead: usize, t_s: f64, lead_s: f64) -> bool {
-    ahead < AGENTS_QUEUED_PER_LANE && arrival_s <= t_s + lead_s
-}
 
 /// Added (m) to the clearance two centre lines need for vehicles on them to
 /// be side by side, for rounding and for the sampling of the paths.
@@ -794,85 +692,4 @@ fn contacts(
     }
     out.extend(found);
     out
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn shards_take_contiguous_blocks_of_entry_lanes_and_share_none() {
-        let text = include_str!("../../scenarios/grid-small.toml");
-        let scenario = Scenario::parse_toml(text, "grid-small").expect("scenario");
-        let road = RunRoad::new(&scenario).expect("road");
-        let lanes: std::collections::BTreeSet<usize> =
-            (0..road.routes.len()).map(|r| road.entry_lane(r)).collect();
-        for count in 1..=lanes.len().min(5) {
-            let of = road.shards_of_routes(count).expect("shards");
-            assert_eq!(of.len(), road.routes.len());
-            // the routes of one entry lane are on one shard, every shard has
-            // a lane, and the blocks differ in size by one at most
-            let mut per_shard = vec![std::collections::BTreeSet::new(); count];
-            for (r, &sh) in of.iter().enumerate() {
-                assert!(sh < count);
-                per_shard[sh].insert(road.entry_lane(r));
-            }
-            for (r, &sh) in of.iter().enumerate() {
-                for (q, &sq) in of.iter().enumerate() {
-                    if road.entry_lane(r) == road.entry_lane(q) {
-                        assert_eq!(sh, sq, "routes {r} and {q} share a lane");
-                    }
-                }
-            }
-            let sizes: Vec<usize> = per_shard.iter().map(|s| s.len()).collect();
-            let (lo, hi) = (sizes.iter().min(), sizes.iter().max());
-            assert!(
-                lo >= Some(&1) && hi.zip(lo).is_some_and(|(h, l)| h - l <= 1),
-                "{sizes:?}"
-            );
-            // and it is a function of the scenario alone
-            assert_eq!(road.shards_of_routes(count).expect("again"), of);
-        }
-        assert!(road.shards_of_routes(lanes.len() + 1).is_err());
-        assert!(road.shards_of_routes(0).is_err());
-    }
-
-    #[test]
-    fn the_routes_of_one_entry_lane_keep_one_file_past_their_lines() {
-        let text = include_str!("../../scenarios/b3d/jnc02.toml");
-        let scenario = Scenario::parse_toml(text, "jnc02").expect("scenario");
-        let road = RunRoad::new(&scenario).expect("road");
-        let lane = |r: usize| road.entry_lane(r);
-        for a in 0..road.layout.routes.len() {
-            assert_eq!(road.one_file_until(a, a), Some(f64::INFINITY));
-            for b in 0..road.layout.routes.len() {
-                let until = road.one_file_until(a, b);
-                if lane(a) != lane(b) {
-                    assert_eq!(until, None, "{a} {b}");
-                    continue;
-                }
-                let until = until.expect("one lane, one file");
-                // the split (at the mouth), then the tail where the two
-                // are still too close to be side by side, which reaches
-                // past the first stop line of each: a vehicle waiting
-                // there is still ahead on the other's range sensor
-                let split = road
-                    .layout
-                    .split(a, b)
-                    .map_or(f64::INFINITY, |s| s.shared_m);
-                assert!(until >= split - 1e-9, "{a} {b}: {until} < {split}");
-                let first_line = |r: usize| {
-                    road.zones_on(r)
-                        .iter()
-                        .map(|z| z.member.line)
-                        .fold(f64::INFINITY, f64::min)
-                };
-                assert!(
-                    first_line(b) - scenario.params.length_m < until,
-                    "{a} {b}: {until} vs line {}",
-                    first_line(b)
-                );
-            }
-        }
-    }
 }
