@@ -315,10 +315,10 @@ impl Reserver {
     ) -> (Standing, Vec<Message>) {
         let current = self.passages.iter().position(|ps| s - p.length_m < ps.exit);
         self.release_before(k, current);
-        let mut out = self.due_dones(k);
         let Some(i) = current else {
-            return (Standing::default(), out);
+            return (Standing::default(), self.due_dones(k));
         };
+        let mut request = None;
         let ps = &self.passages[i];
         let (line, junction) = (ps.line, ps.junction);
         let mut ask = self
@@ -389,7 +389,7 @@ impl Reserver {
                 };
                 let speed_mps = etiquette_common::planner::plan(&ap, arrive_s - t0, None, p)
                     .map_or(free_v, |pl| pl.v_in);
-                out.push(Message::Request(Request {
+                request = Some(Message::Request(Request {
                     id: self.me.clone(),
                     k,
                     junction: junction as u32,
@@ -404,8 +404,10 @@ impl Reserver {
             }
         }
         self.asks.insert(i, ask);
-        // a booking given up this tick is cancelled this tick
-        out.extend(self.due_dones(k));
+        // the Done words last, so that a booking given up this tick is
+        // cancelled this tick
+        let mut out = self.due_dones(k);
+        out.extend(request);
         let granted = match ask {
             Ask::Granted {
                 arrive_s,

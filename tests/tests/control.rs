@@ -253,20 +253,18 @@ fn a_faulty_reserving_run_is_safe_complete_and_replays_exactly() {
         .lines()
         .map(|l| serde_json::from_str::<Value>(l).unwrap())
         .collect();
+    let dropped_replies: Vec<Value> = events
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter(|e| e["event"] == "fault" && e["fault"] == "drop" && e["message"] == "reply")
+        .collect();
     let lost: Vec<&Value> = book
         .iter()
         .filter(|b| b["granted"] == true)
         .filter(|b| {
-            events
-                .lines()
-                .filter_map(|l| serde_json::from_str::<Value>(l).ok())
-                .any(|e| {
-                    e["event"] == "fault"
-                        && e["fault"] == "drop"
-                        && e["message"] == "reply"
-                        && e["receiver"] == b["id"]
-                        && e["reply_k"] == b["k"]
-                })
+            dropped_replies
+                .iter()
+                .any(|e| e["receiver"] == b["id"] && e["reply_k"] == b["k"])
         })
         .collect();
     let lost_grants = lost.len();
