@@ -336,8 +336,9 @@ pub fn decide_at(
         .collect();
     files.sort_unstable();
     files.dedup();
-    // (candidate, its stop line's distance before its entry)
-    let mut cands: Vec<(Candidate, f64)> = observed
+    // (candidate, its stop line's distance before its entry, and whether
+    // its front is past that line as observed)
+    let mut cands: Vec<(Candidate, f64, bool)> = observed
         .iter()
         .filter_map(|o| {
             let m = point.member(o.route)?;
@@ -366,38 +367,48 @@ pub fn decide_at(
                         xi: o.xi,
                     },
                     m.entry - m.line,
+                    o.s >= m.line,
                 )
             })
         })
         .collect();
-    cands.sort_by(|(a, _), (b, _)| {
+    cands.sort_by(|(a, ..), (b, ..)| {
         a.distance_m
             .total_cmp(&b.distance_m)
             .then_with(|| a.id.cmp(&b.id))
     });
     cands.truncate(MAX_COUPLED);
-    if !cands.iter().any(|(c, _)| &c.id == me) {
+    if !cands.iter().any(|(c, ..)| &c.id == me) {
         return None;
     }
-    let line_back: Vec<(VehicleId, f64)> = cands.iter().map(|(c, b)| (c.id.clone(), *b)).collect();
-    let pb = Problem::new(cands.into_iter().map(|(c, _)| c).collect(), zone).ok()?;
+    let line_back: Vec<(VehicleId, f64, bool)> = cands
+        .iter()
+        .map(|(c, b, past)| (c.id.clone(), *b, *past))
+        .collect();
+    let pb = Problem::new(cands.into_iter().map(|(c, ..)| c).collect(), zone).ok()?;
     let params = &zone;
     let cs = pb.candidates();
     let n = cs.len();
     // Committed vehicles (judged at their stop line, so that a vehicle
     // committed to the first zone of a chain is committed to all of it),
-    // closed under "everything ahead on my lane".
+    // closed under "everything ahead on my lane". A front past its line
+    // is committed as observed, before the solver's rounding: rounded to
+    // 0.1 m, one that had crept 1 cm over its line and stopped sat back on
+    // it, uncommitted, and was ordered after a vehicle that then had to
+    // wait for it to leave the zone (`b3d/jnc02`, seed 4, for good).
     let mut committed = vec![false; n];
     for (i, c) in cs.iter().enumerate() {
-        let back = line_back
+        let (back, past) = line_back
             .iter()
-            .find(|(id, _)| *id == c.id)
-            .map_or(0.0, |(_, b)| *b);
-        if is_committed(
-            c.distance_m - params.zone_half_m - back,
-            c.speed_mps,
-            params,
-        ) {
+            .find(|(id, ..)| *id == c.id)
+            .map_or((0.0, false), |(_, b, past)| (*b, *past));
+        if past
+            || is_committed(
+                c.distance_m - params.zone_half_m - back,
+                c.speed_mps,
+                params,
+            )
+        {
             committed[i] = true;
             for (j, o) in cs.iter().enumerate() {
                 if o.lane == c.lane && o.distance_m < c.distance_m {
@@ -628,6 +639,55 @@ mod tests {
             Policy::LeastAction
         )
         .is_none());
+    }
+
+    #[test]
+    fn a_car_at_rest_just_past_its_line_is_committed_and_goes_first() {
+        let p = Params::default();
+        // "a" crept 1 cm past its line (the zone's entry) and stopped there;
+        // "b" comes on at speed. Rounded to the solver's 0.1 m, "a" sat
+        // back on its line, not committed, and "b" was put first at a zone
+        // "a" already occupied: each then waited for the other (b3d/jnc02,
+        // seed 4, for good).
+        let entry = 18.25 - p.zone_half_m;
+        let snap = vec![
+            obs("a", 0, entry + 0.01, 0.0),
+            obs("b", 1, 21.75 - p.zone_half_m - 12.0, 4.0),
+        ];
+        for me in ["a", "b"] {
+            let d = decide(
+                &me.into(),
+                1.0,
+                &snap,
+                &point(),
+                60.0,
+                &p,
+                Policy::LeastAction,
+            )
+            .expect("both are candidates");
+            assert_eq!(d.committed, 1, "{me}: {d:?}");
+            assert_eq!(d.order[0].as_str(), "a", "{me}: {d:?}");
+        }
+        // the same at a zone chained behind its line: 1 cm past the line,
+        // 2.37 m before this zone's entry (7.17 m to the point, rounded out
+        // to 7.2, 2 cm before the line), it is committed here as well
+        let mut chained = point();
+        chained.members[0].line = entry - 2.38;
+        let snap = vec![
+            obs("a", 0, entry - 2.37, 0.0),
+            obs("b", 1, 21.75 - p.zone_half_m - 12.0, 4.0),
+        ];
+        let d = decide(
+            &"a".into(),
+            1.0,
+            &snap,
+            &chained,
+            60.0,
+            &p,
+            Policy::LeastAction,
+        )
+        .expect("a candidate");
+        assert!(d.me_committed && d.committed == 1, "{d:?}");
     }
 
     #[test]

@@ -197,7 +197,14 @@ impl Problem {
                 format!("[0, v_max_mps = {}]", params.v_max_mps),
             )?;
             range("xi", c.xi, true, "a finite number".into())?;
+            // (rounding never takes a front inside the zone back out: one
+            // 1 cm in and at rest, rounded out to its entry, could only
+            // enter at a crawl, and was planned to leave never)
+            let inside = c.distance_m <= params.zone_half_m;
             c.distance_m = quantize(c.distance_m, params.distance_quantum_m);
+            if inside {
+                c.distance_m = c.distance_m.min(params.zone_half_m);
+            }
             c.speed_mps = quantize(c.speed_mps, params.speed_quantum_mps).min(params.v_max_mps);
         }
         let n_lanes = candidates.iter().map(|c| c.lane + 1).max().unwrap_or(0);
