@@ -47,18 +47,24 @@ pub(crate) async fn publish(
         .map_err(bus)
 }
 
-/// Subscribes the beacon cells `wanted` into `sensor` and drops the
-/// subscriptions in `subs` to any other cell; the number of subscribers it
-/// declared.
+/// Subscribes the beacon cells `wanted` (of side `cell_m`) into `sensor`
+/// and drops the subscriptions in `subs` to any other cell, forgetting
+/// what was last heard there; the number of subscribers it declared.
 pub(crate) async fn resubscribe(
     session: &Session,
     keys: &Keys,
     sensor: &Arc<Mutex<Sensor>>,
     subs: &mut BTreeMap<(i64, i64), Subscriber<()>>,
     wanted: &BTreeSet<(i64, i64)>,
+    cell_m: f64,
 ) -> Result<usize, AgentError> {
     let mut declared = 0;
-    subs.retain(|c, _| wanted.contains(c));
+    if subs.keys().any(|c| !wanted.contains(c)) {
+        subs.retain(|c, _| wanted.contains(c));
+        if let Ok(mut sn) = sensor.lock() {
+            sn.forget_outside(wanted, cell_m);
+        }
+    }
     for &(cx, cy) in wanted {
         if subs.contains_key(&(cx, cy)) {
             continue;

@@ -127,24 +127,36 @@ pub async fn run(
     let v_des = arrival.speed_mps.clamp(p.v_cross_mps, p.v_max_mps);
     tracing::info!(id = %me, route, seed = m.seed, "agent starting");
 
-    // 1. Beacon subscriptions: the zone-centred cells are fixed for the run.
+    // 1. Beacon subscriptions: the disc about the vehicle, and the cells
+    // about each conflict point of its route until its rear has left that
+    // point's zone (`watched`).
     let sensor = Arc::new(Mutex::new(Sensor::new(me.clone(), m, road.routes.clone())));
-    let mut fixed_cells: BTreeSet<(i64, i64)> = BTreeSet::new();
-    for z in &my_zones {
-        let pt = &road.points[z.zone];
-        fixed_cells.extend(cells_within(pt.x, pt.y, sensing.horizon_m, sensing.cell_m));
-    }
+    let zone_cells: Vec<(f64, Vec<(i64, i64)>)> = my_zones
+        .iter()
+        .map(|z| {
+            let pt = &road.points[z.zone];
+            let cells = cells_within(pt.x, pt.y, sensing.horizon_m, sensing.cell_m);
+            (z.member.exit, cells)
+        })
+        .collect();
+    let watched = |s: f64| {
+        let at = path.pose_at(s).position;
+        let mut cells: BTreeSet<(i64, i64)> =
+            cells_within(at.x, at.y, sensing.radius_m, sensing.cell_m)
+                .into_iter()
+                .collect();
+        for (exit, zc) in &zone_cells {
+            if s - p.length_m < *exit {
+                cells.extend(zc.iter().copied());
+            }
+        }
+        cells
+    };
     let mut subs: BTreeMap<(i64, i64), Subscriber<()>> = BTreeMap::new();
-    let start = path.pose_at(0.0).position;
-    let mut wanted = fixed_cells.clone();
-    wanted.extend(cells_within(
-        start.x,
-        start.y,
-        sensing.radius_m,
-        sensing.cell_m,
-    ));
+    let wanted = watched(0.0);
     // subscriber declarations so far, and the most cells watched at once
-    let mut declarations = resubscribe(&session, &keys, &sensor, &mut subs, &wanted).await?;
+    let mut declarations =
+        resubscribe(&session, &keys, &sensor, &mut subs, &wanted, sensing.cell_m).await?;
     let mut peak_subscriptions = subs.len();
 
     // The world's clock, so that beacons stamped far from now can be told
@@ -647,16 +659,11 @@ pub async fn run(
         }
         decision_us.push(took);
         own_last = Some(beacon);
-        // keep the disc around the vehicle subscribed as it moves
-        let mut wanted = fixed_cells.clone();
-        wanted.extend(cells_within(
-            pose.position.x,
-            pose.position.y,
-            sensing.radius_m,
-            sensing.cell_m,
-        ));
+        // keep the disc and the zones not yet left subscribed as it moves
+        let wanted = watched(odom.s);
         if wanted.len() != subs.len() || !wanted.iter().all(|c| subs.contains_key(c)) {
-            declarations += resubscribe(&session, &keys, &sensor, &mut subs, &wanted).await?;
+            declarations +=
+                resubscribe(&session, &keys, &sensor, &mut subs, &wanted, sensing.cell_m).await?;
             peak_subscriptions = peak_subscriptions.max(subs.len());
         }
     }

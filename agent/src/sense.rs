@@ -20,7 +20,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::Instant;
 
-use etiquette_common::keys::Keys;
+use etiquette_common::keys::{cell_of, Keys};
 use etiquette_common::road::Route;
 use etiquette_common::run::{ClockMode, Manifest};
 use etiquette_common::turns::STILL_M;
@@ -293,6 +293,29 @@ impl Sensor {
                 mine.pop_first();
             }
             self.last_delivery = Some(self.last_delivery.map_or(k, |l| l.max(k)));
+        }
+    }
+
+    /// Forgets every other vehicle whose freshest beacon was heard in a cell
+    /// outside `cells` (of side `cell_m`): the agent stopped listening
+    /// there because nothing there matters to it any more (the zones it
+    /// watched there are behind it, the place out of its disc). Kept, what
+    /// it last heard there would age into a vehicle that might be anywhere.
+    pub fn forget_outside(&mut self, cells: &BTreeSet<(i64, i64)>, cell_m: f64) {
+        let gone: Vec<VehicleId> = self
+            .heard
+            .iter()
+            .filter(|(id, _)| **id != self.me)
+            .filter(|(_, by_k)| {
+                by_k.values()
+                    .next_back()
+                    .is_some_and(|b| !cells.contains(&cell_of(b.x, b.y, cell_m)))
+            })
+            .map(|(id, _)| id.clone())
+            .collect();
+        for id in gone {
+            self.heard.remove(&id);
+            self.still.remove(&id);
         }
     }
 
