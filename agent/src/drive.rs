@@ -9,7 +9,9 @@ use std::io::{BufWriter, Write};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use etiquette_common::consensus::{decide_at, Decision, Observed, Policy, COMMIT_WITHIN_S};
+use etiquette_common::consensus::{
+    decide_at, set_ahead, Decision, Observed, Policy, COMMIT_WITHIN_S,
+};
 use etiquette_common::keys::{cell_of, cells_within, Keys};
 use etiquette_common::planner::PlanKind;
 use etiquette_common::reservation::PROMISE_ACCEL_MPS2;
@@ -294,7 +296,7 @@ pub async fn run(
         // the slack it gives each: its own private ξ, the population's mean
         // for the others, and the impatience all compute alike
         let slack = |xi: f64, entered_at: f64| drivers.slack(xi, entered_at, t0);
-        let snapshot: Vec<Observed> = known
+        let mut snapshot: Vec<Observed> = known
             .iter()
             .filter(|kn| kn.age <= CONSENSUS_MAX_AGE)
             .map(|kn| Observed {
@@ -304,6 +306,7 @@ pub async fn run(
                 s: kn.beacon.s + kn.beacon.v * kn.age as f64 * dt,
                 v: kn.beacon.v,
                 entered_at: kn.beacon.entered_at,
+                ahead: Vec::new(),
                 hazard: kn.beacon.hazard,
                 xi: slack(others_xi, kn.beacon.entered_at),
             })
@@ -313,10 +316,13 @@ pub async fn run(
                 s: b.s,
                 v: b.v,
                 entered_at: b.entered_at,
+                ahead: Vec::new(),
                 hazard: false,
                 xi: slack(own_xi, b.entered_at),
             }))
             .collect();
+        // who is queued ahead of whom, for the max-wait rule
+        set_ahead(&mut snapshot, &road, p.length_m);
         let have_self = own_last.as_ref().is_some_and(|b| b.k + 1 == k);
         // a standoff of staleness has lasted: creep up to be bound
         let to_bind = stale_for >= STALE_TICKS;

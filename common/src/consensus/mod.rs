@@ -100,6 +100,11 @@ pub struct Observed {
     pub v: f64,
     /// When it entered the network (s), as its beacons say.
     pub entered_at: f64,
+    /// Every other vehicle ahead of it on its path: that one's front as a
+    /// route distance (m) on this one's route, and when it entered (s)
+    /// ([`set_ahead`]). The max-wait rule does not serve it before those
+    /// queued ahead of it before its line. Empty: nobody ahead.
+    pub ahead: Vec<(f64, f64)>,
     /// Its hazard lights are on: it is disabled.
     pub hazard: bool,
     /// The slack ξ the deciding agent gives it: its own ξ for itself, the
@@ -432,16 +437,20 @@ pub fn decide_at(
     );
     // The max-wait rule: overdue vehicles (and everything ahead of them on
     // their lane) come next, longest waiting first. Everyone computes it
-    // from the same beacons, `entered_at` included.
-    let entered = |i: usize| {
-        observed
-            .iter()
-            .find(|o| o.id == cs[i].id)
-            .map_or(f64::INFINITY, |o| o.entered_at)
+    // from the same beacons, `entered_at` included. Waiting counts from
+    // `served_after`: a vehicle is not overdue before the vehicles queued
+    // ahead of it on its path are, nor served before them.
+    let observed_of = |i: usize| observed.iter().find(|o| o.id == cs[i].id);
+    let entered = |i: usize| observed_of(i).map_or(f64::INFINITY, |o| o.entered_at);
+    let served_after = |i: usize| {
+        observed_of(i).map_or(f64::INFINITY, |o| {
+            let line = point.member(o.route).map_or(f64::INFINITY, |m| m.line);
+            queue::served_after(o, line)
+        })
     };
     let mut overdue = vec![false; n];
     for i in 0..n {
-        if !committed[i] && t - entered(i) >= params.max_wait_s {
+        if !committed[i] && t - served_after(i) >= params.max_wait_s {
             for (j, o) in cs.iter().enumerate() {
                 if !committed[j] && o.lane == cs[i].lane && o.distance_m <= cs[i].distance_m {
                     overdue[j] = true;
@@ -452,7 +461,7 @@ pub fn decide_at(
     let late = lane_consistent_by(
         &pb,
         &(0..n).filter(|&i| overdue[i]).collect::<Vec<_>>(),
-        entered,
+        served_after,
     );
     let n_overdue = late.len();
     prefix.extend(late);
@@ -551,278 +560,8 @@ fn lane_consistent_by(pb: &Problem, subset: &[usize], key: impl Fn(usize) -> f64
     out
 }
 
+mod queue;
+pub use queue::set_ahead;
+
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn obs(id: &str, route: usize, s: f64, v: f64) -> Observed {
-        Observed {
-            id: id.into(),
-            route,
-            s,
-            v,
-            entered_at: 0.0,
-            hazard: false,
-            xi: 0.0,
-        }
-    }
-
-    fn point() -> ConflictPoint {
-        ConflictPoint::pair([0, 1], [18.25, 21.75], Params::default().zone_half_m)
-    }
-
-    #[test]
-    fn every_agent_computes_the_same_order() {
-        let snap = vec![
-            obs("a", 0, 2.0, 3.0),
-            obs("b", 1, 4.0, 2.0),
-            obs("c", 0, -6.0, 3.5),
-            obs("d", 1, -5.0, 4.0),
-        ];
-        let p = Params::default();
-        let orders: Vec<Vec<VehicleId>> = ["a", "b", "c", "d"]
-            .iter()
-            .filter_map(|me| {
-                decide(
-                    &(*me).into(),
-                    1.0,
-                    &snap,
-                    &point(),
-                    60.0,
-                    &p,
-                    Policy::LeastAction,
-                )
-            })
-            .map(|d| d.order)
-            .collect();
-        assert!(orders.len() >= 3);
-        assert!(orders.windows(2).all(|w| w[0] == w[1]), "{orders:?}");
-    }
-
-    #[test]
-    fn committed_vehicles_lead_and_fcfs_follows_arrival() {
-        let p = Params::default();
-        // "a" is 1.5 m from the zone at 4 m/s: it cannot stop comfortably.
-        let snap = vec![obs("a", 0, 18.25 - 4.8 - 1.5, 4.0), obs("b", 1, 10.0, 0.0)];
-        let d = decide(
-            &"b".into(),
-            1.0,
-            &snap,
-            &point(),
-            60.0,
-            &p,
-            Policy::LeastAction,
-        )
-        .unwrap();
-        assert_eq!(d.committed, 1);
-        assert_eq!(d.order[0].as_str(), "a");
-        let f = decide(&"b".into(), 1.0, &snap, &point(), 60.0, &p, Policy::Fcfs).unwrap();
-        assert_eq!(f.order[0].as_str(), "a");
-        // a vehicle beyond the horizon or past the zone is not a candidate
-        assert!(decide(
-            &"b".into(),
-            1.0,
-            &snap,
-            &point(),
-            5.0,
-            &p,
-            Policy::LeastAction
-        )
-        .is_none());
-        assert!(decide(
-            &"a".into(),
-            1.0,
-            &[obs("a", 0, 40.0, 3.0)],
-            &point(),
-            60.0,
-            &p,
-            Policy::LeastAction
-        )
-        .is_none());
-    }
-
-    #[test]
-    fn a_car_at_rest_just_past_its_line_is_committed_and_goes_first() {
-        let p = Params::default();
-        // "a" crept 1 cm past its line (the zone's entry) and stopped there;
-        // "b" comes on at speed. Rounded to the solver's 0.1 m, "a" sat
-        // back on its line, not committed, and "b" was put first at a zone
-        // "a" already occupied: each then waited for the other (b3d/jnc02,
-        // seed 4, for good).
-        let entry = 18.25 - p.zone_half_m;
-        let snap = vec![
-            obs("a", 0, entry + 0.01, 0.0),
-            obs("b", 1, 21.75 - p.zone_half_m - 12.0, 4.0),
-        ];
-        for me in ["a", "b"] {
-            let d = decide(
-                &me.into(),
-                1.0,
-                &snap,
-                &point(),
-                60.0,
-                &p,
-                Policy::LeastAction,
-            )
-            .expect("both are candidates");
-            assert_eq!(d.committed, 1, "{me}: {d:?}");
-            assert_eq!(d.order[0].as_str(), "a", "{me}: {d:?}");
-        }
-        // the same at a zone chained behind its line: 1 cm past the line,
-        // 2.37 m before this zone's entry (7.17 m to the point, rounded out
-        // to 7.2, 2 cm before the line), it is committed here as well
-        let mut chained = point();
-        chained.members[0].line = entry - 2.38;
-        let snap = vec![
-            obs("a", 0, entry - 2.37, 0.0),
-            obs("b", 1, 21.75 - p.zone_half_m - 12.0, 4.0),
-        ];
-        let d = decide(
-            &"a".into(),
-            1.0,
-            &snap,
-            &chained,
-            60.0,
-            &p,
-            Policy::LeastAction,
-        )
-        .expect("a candidate");
-        assert!(d.me_committed && d.committed == 1, "{d:?}");
-    }
-
-    #[test]
-    fn the_max_wait_rule_lets_a_long_waiting_car_go_first() {
-        let p = Params::default();
-        // "a" waits at rest on route 0; "b" arrives moving on route 1
-        let mut a = obs("a", 0, 18.25 - 4.8 - 6.0, 0.0);
-        a.entered_at = 0.0;
-        let mut b = obs("b", 1, 21.75 - 4.8 - 12.0, 4.0);
-        b.entered_at = 119.0;
-        let snap = vec![a, b];
-        let early = decide(
-            &"a".into(),
-            120.0 - 1.0,
-            &snap,
-            &point(),
-            60.0,
-            &p,
-            Policy::LeastAction,
-        )
-        .unwrap();
-        assert_eq!(
-            early.order[0].as_str(),
-            "b",
-            "waiting is free for a stopped car"
-        );
-        assert_eq!(early.overdue, 0);
-        let late = decide(
-            &"a".into(),
-            121.0,
-            &snap,
-            &point(),
-            60.0,
-            &p,
-            Policy::LeastAction,
-        )
-        .unwrap();
-        assert_eq!(late.order[0].as_str(), "a");
-        assert_eq!(late.overdue, 1);
-        // the deciding vehicle's required entry follows its predecessor's exit
-        let other = decide(
-            &"b".into(),
-            121.0,
-            &snap,
-            &point(),
-            60.0,
-            &p,
-            Policy::LeastAction,
-        )
-        .unwrap();
-        assert_eq!(other.order, late.order);
-        assert!(other.t_req >= late.plan.t_out + p.headway_s - 1e-9);
-    }
-
-    /// Every road shipped under `scenarios/b3d/`, built as the processes
-    /// build it.
-    fn b3d_roads() -> Vec<(String, crate::run::RunRoad, Params, f64)> {
-        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/b3d");
-        let mut files: Vec<_> = std::fs::read_dir(&dir)
-            .expect("scenarios/b3d is readable")
-            .map(|e| e.expect("directory entry").path())
-            .filter(|p| p.extension().is_some_and(|x| x == "toml"))
-            .collect();
-        files.sort();
-        files
-            .iter()
-            .map(|f| {
-                let sc = crate::scenario::Scenario::load(f).expect("shipped scenario parses");
-                let road = crate::run::RunRoad::new(&sc).expect("shipped road builds");
-                (sc.name.clone(), road, sc.params, sc.sensing.horizon_m)
-            })
-            .collect()
-    }
-
-    proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(400))]
-
-        /// On the roads of several conflict zones that ship (crossings and
-        /// merges, files split by upstream branches, stop lines of chained
-        /// zones, committed prefixes, overdue vehicles), every vehicle's
-        /// decision at every zone is the same with the DP as with brute
-        /// force: order, cost, runner-up, plan and required entry.
-        #[test]
-        fn decisions_at_every_zone_of_every_b3d_road_equal_brute_force(
-            pick in 0usize..64,
-            at in 0usize..64,
-            vehicles in proptest::collection::vec(
-                (0usize..64, proptest::option::weighted(0.25, 0usize..8), 0.0f64..1.0, 0u32..9, 0.0f64..150.0),
-                1..=6,
-            ),
-        ) {
-            thread_local! {
-                static ROADS: Vec<(String, crate::run::RunRoad, Params, f64)> = b3d_roads();
-            }
-            ROADS.with(|roads| -> Result<(), proptest::test_runner::TestCaseError> {
-                let (name, road, params, horizon) = &roads[pick % roads.len()];
-                let t = 150.0;
-                // Vehicles on the routes through one zone, each somewhere
-                // from 40 m before that zone (or, for some, another zone of
-                // its route) to its middle; same-route vehicles at least 6 m
-                // apart.
-                let hub = &road.points[at % road.points.len()];
-                let mut observed: Vec<Observed> = Vec::new();
-                for (k, &(r, other, frac, v, waited)) in vehicles.iter().enumerate() {
-                    let route = hub.members[r % hub.members.len()].route;
-                    let zones = road.zones_on(route);
-                    let m = match other {
-                        Some(z) => zones[z % zones.len()].member,
-                        None => hub.members[r % hub.members.len()],
-                    };
-                    let s = (m.entry - 40.0 * frac + 0.5 * (m.exit - m.entry) * (1.0 - frac)).max(0.0);
-                    if observed.iter().any(|o| o.route == route && (o.s - s).abs() < 6.0) {
-                        continue;
-                    }
-                    observed.push(Observed {
-                        id: format!("v{k}").as_str().into(),
-                        route,
-                        s,
-                        v: f64::from(v) * 1.5,
-                        entered_at: t - waited,
-                        hazard: false,
-                        xi: 0.0,
-                    });
-                }
-                for point in &road.points {
-                    for me in &observed {
-                        let by = |method| {
-                            decide_at(&me.id, t, &observed, point, *horizon, params, Policy::LeastAction, true, method)
-                        };
-                        let (dp, bf) = (by(Method::Dp), by(Method::Brute));
-                        proptest::prop_assert_eq!(dp, bf, "{} at ({}, {}) for {}", name, point.x, point.y, me.id);
-                    }
-                }
-                Ok(())
-            })?;
-        }
-    }
-}
+mod tests;

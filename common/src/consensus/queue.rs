@@ -1,0 +1,49 @@
+//! Whom a vehicle can be served after: the max-wait rule's key.
+//!
+//! The max-wait rule serves overdue vehicles longest waiting first, by the
+//! time each entered the network. A vehicle that turned into a road joins
+//! its queue behind vehicles that may have entered later, and it cannot
+//! reach its line before they have passed it. Ordered by its own entry
+//! alone, it came first at a zone where a vehicle of another road had to
+//! wait for it, while the vehicles ahead of it waited for that very
+//! vehicle at a zone of their own: a cycle of eight vehicles across two
+//! junctions of `load/grid-4x4`, standing for good.
+
+use super::Observed;
+use crate::run::RunRoad;
+
+/// Sets every vehicle's [`Observed::ahead`]: each other vehicle ahead of
+/// it on its path ([`RunRoad::gap_ahead`]; vehicles of length `length_m`),
+/// as the route distance of that one's front on this one's route and
+/// when it entered the network. Every agent computes it from the same
+/// beacons and the same road, so alike.
+pub fn set_ahead(observed: &mut [Observed], road: &RunRoad, length_m: f64) {
+    let ahead: Vec<Vec<(f64, f64)>> = observed
+        .iter()
+        .map(|o| {
+            observed
+                .iter()
+                .filter(|q| q.id != o.id)
+                .filter_map(|q| {
+                    let gap = road.gap_ahead(o.route, o.s, q.route, q.s, length_m)?;
+                    Some((o.s + gap + length_m, q.entered_at))
+                })
+                .collect()
+        })
+        .collect();
+    for (o, a) in observed.iter_mut().zip(ahead) {
+        o.ahead = a;
+    }
+}
+
+/// When `o` can be served at the earliest, for the max-wait rule at a
+/// zone whose stop line is at route distance `line` on its route: the
+/// latest entry among it and the vehicles queued ahead of it whose fronts
+/// are still before that line.
+pub(super) fn served_after(o: &Observed, line: f64) -> f64 {
+    o.ahead
+        .iter()
+        .filter(|&&(front, _)| front < line)
+        .map(|&(_, entered)| entered)
+        .fold(o.entered_at, f64::max)
+}
