@@ -130,25 +130,27 @@ pub async fn run(
     tracing::info!(id = %me, route, seed = m.seed, "agent starting");
 
     // 1. Beacon subscriptions: the disc about the vehicle, and the cells
-    // about each conflict point of its route until its rear has left that
-    // point's zone (`watched`).
+    // about each conflict point of its route from `horizon_m + radius_m`
+    // before the point until its rear has left that point's zone
+    // (`watched`).
     let sensor = Arc::new(Mutex::new(Sensor::new(me.clone(), m, road.routes.clone())));
-    let zone_cells: Vec<(f64, Vec<(i64, i64)>)> = my_zones
+    let zone_cells: Vec<(&RouteZone, Vec<(i64, i64)>)> = my_zones
         .iter()
         .map(|z| {
             let pt = &road.points[z.zone];
             let cells = cells_within(pt.x, pt.y, sensing.horizon_m, sensing.cell_m);
-            (z.member.exit, cells)
+            (z, cells)
         })
         .collect();
+    let listen_from = sensing.horizon_m + sensing.radius_m;
     let watched = |s: f64| {
         let at = path.pose_at(s).position;
         let mut cells: BTreeSet<(i64, i64)> =
             cells_within(at.x, at.y, sensing.radius_m, sensing.cell_m)
                 .into_iter()
                 .collect();
-        for (exit, zc) in &zone_cells {
-            if s - p.length_m < *exit {
+        for (z, zc) in &zone_cells {
+            if z.member.at - s <= listen_from && s - p.length_m < z.member.exit {
                 cells.extend(zc.iter().copied());
             }
         }

@@ -5,10 +5,11 @@
 //! point on its route, plus a margin of one cell), its odometry subscriber,
 //! and then its liveliness token — so that by the time the world sees the
 //! token and inserts the vehicle, the agent already hears its neighbours.
-//! As it moves, the disc moves with it, and a point's neighbourhood is
-//! dropped once its rear has left that point's zone (DESIGN: "each
-//! upcoming conflict zone"); what it last heard in a cell it no longer
-//! watches is forgotten, not left to age.
+//! As it moves, the disc moves with it; a point's neighbourhood is
+//! watched from `horizon_m + radius_m` before the point (a radius of
+//! hearing before it may decide there) and dropped once its rear has left
+//! that point's zone (DESIGN: "each upcoming conflict zone"); what it last
+//! heard in a cell it no longer watches is forgotten, not left to age.
 //!
 //! On each odometry message for tick `k` it:
 //! 1. takes the snapshot of beacons stamped `k − 1` (its own included: it
