@@ -324,7 +324,7 @@ pub async fn run(
             }))
             .collect();
         // who is queued ahead of whom, for the max-wait rule
-        set_ahead(&mut snapshot, &road, p.length_m);
+        set_ahead(&mut snapshot, &road, t0, &p);
         let have_self = own_last.as_ref().is_some_and(|b| b.k + 1 == k);
         // a standoff of staleness has lasted: creep up to be bound
         let to_bind = stale_for >= STALE_TICKS;

@@ -11,13 +11,24 @@
 
 use super::Observed;
 use crate::run::RunRoad;
+use crate::Params;
 
-/// Sets every vehicle's [`Observed::ahead`]: each other vehicle ahead of
-/// it on its path ([`RunRoad::gap_ahead`]; vehicles of length `length_m`),
-/// as the route distance of that one's front on this one's route and
-/// when it entered the network. Every agent computes it from the same
-/// beacons and the same road, so alike.
-pub fn set_ahead(observed: &mut [Observed], road: &RunRoad, length_m: f64) {
+/// Sets every vehicle's [`Observed::ahead`] for decisions at time `t`
+/// (s): each other vehicle ahead of it on its path
+/// ([`RunRoad::gap_ahead`]), as the route distance of that one's front on
+/// this one's route and when it entered the network. Every agent computes
+/// it from the same beacons and the same road, so alike. Only the
+/// max-wait rule reads it, and nobody is overdue before its own entry is
+/// `max_wait_s` old, so until someone's is, it stays empty and costs no
+/// search of the road.
+pub fn set_ahead(observed: &mut [Observed], road: &RunRoad, t: f64, params: &Params) {
+    if observed
+        .iter()
+        .all(|o| t - o.entered_at < params.max_wait_s)
+    {
+        return;
+    }
+    let length_m = params.length_m;
     let ahead: Vec<Vec<(f64, f64)>> = observed
         .iter()
         .map(|o| {

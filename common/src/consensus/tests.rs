@@ -303,7 +303,7 @@ proptest::proptest! {
                     xi: 0.0,
                 });
             }
-            set_ahead(&mut observed, road, params.length_m);
+            set_ahead(&mut observed, road, t, params);
             for point in &road.points {
                 for me in &observed {
                     let by = |method| {
