@@ -2,10 +2,12 @@
 //! per odometry message (the crate's documentation gives the phases and
 //! why they are safe).
 
+use std::cell::RefCell;
 use std::collections::{BTreeMap, BTreeSet};
 use std::fs::File;
 use std::future::Future;
 use std::io::{BufWriter, Write};
+use std::panic::AssertUnwindSafe;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
@@ -217,6 +219,7 @@ pub async fn run(
         .map_err(bus)?;
 
     let mut shield_ticks: u64 = 0;
+    let mut decisions_failed: u64 = 0;
     let mut ticks: u64 = 0;
     // each tick's decision time (µs): wall, and this thread's CPU; and
     // the slowest one's tick
@@ -334,18 +337,33 @@ pub async fn run(
         // The decision at a zone, from this tick's snapshot; the runner-up
         // is for the audit alone (it never decides), computed below only
         // for the lines written.
+        //
+        // A decision that panics (a defect: a NaN plan once took nine agents
+        // of the 4 × 4 grid down at one tick, and their vehicles with them)
+        // is no decision: the vehicle holds before its line as when no plan
+        // is feasible, the shield still guards, and the audit keeps the
+        // snapshot that did it (`decision_failed`), to be replayed.
+        let failed: RefCell<Vec<(usize, String)>> = RefCell::new(Vec::new());
         let decide = |z: &RouteZone, runner_up: bool| {
-            decide_at(
-                &me,
-                t0,
-                &snapshot,
-                &road.points[z.zone],
-                sensing.horizon_m,
-                &p,
-                m.policy,
-                runner_up,
-                Method::Dp,
-            )
+            let solve = || {
+                decide_at(
+                    &me,
+                    t0,
+                    &snapshot,
+                    &road.points[z.zone],
+                    sensing.horizon_m,
+                    &p,
+                    m.policy,
+                    runner_up,
+                    Method::Dp,
+                )
+            };
+            std::panic::catch_unwind(AssertUnwindSafe(solve)).unwrap_or_else(|cause| {
+                failed
+                    .borrow_mut()
+                    .push((z.zone, panic_text(cause.as_ref())));
+                None
+            })
         };
         // under `--policy reservation`: the standing with the managers,
         // from its own published state, and what to send them
@@ -445,6 +463,16 @@ pub async fn run(
                 }
                 last_logged.insert(z.zone, key);
             }
+        }
+        for (zone, cause) in failed.take() {
+            tracing::error!(id = %me, k, zone, cause, "a decision failed: holding before the line");
+            writeln!(
+                faults_out,
+                "{}",
+                json!({"k": k, "t": t, "event": "decision_failed", "id": me, "point": zone,
+                       "cause": cause, "t0": t0, "snapshot": record::snapshot_json(&snapshot)})
+            )?;
+            decisions_failed += 1;
         }
         // 3. command: track the plan, within the guards
         // Back to its own pace after a zone: the model's free approach
@@ -679,6 +707,7 @@ pub async fn run(
     faults_out.flush()?;
     let counts = record::Counts {
         shield_ticks,
+        decisions_failed,
         ticks,
         declarations,
         peak_subscriptions,
@@ -695,4 +724,13 @@ pub async fn run(
         reserver.as_deref(),
     )?;
     Ok(())
+}
+
+/// What a caught panic said.
+fn panic_text(cause: &(dyn std::any::Any + Send)) -> String {
+    cause
+        .downcast_ref::<&str>()
+        .map(|s| (*s).to_owned())
+        .or_else(|| cause.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "a panic without a message".to_owned())
 }

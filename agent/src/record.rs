@@ -50,6 +50,19 @@ pub(crate) fn write_decision(
     )
 }
 
+/// A snapshot as JSON, every field of every vehicle (floats to the bit:
+/// serde_json writes the shortest text that reads back the same), so that
+/// a failed decision can be replayed from its `decision_failed` line.
+pub(crate) fn snapshot_json(snapshot: &[Observed]) -> Value {
+    snapshot
+        .iter()
+        .map(|o| {
+            json!({"id": o.id, "route": o.route, "s": o.s, "v": o.v, "entered_at": o.entered_at,
+                   "ahead": o.ahead, "hazard": o.hazard, "xi": o.xi})
+        })
+        .collect()
+}
+
 /// Writes `lines` (faults heard, or a reserver's log) to the faults log,
 /// each stamped with the tick `k` and its time `t` (s).
 pub(crate) fn write_faults(
@@ -71,6 +84,8 @@ pub(crate) fn write_faults(
 pub(crate) struct Counts {
     /// Ticks on which the shield held the vehicle back.
     pub shield_ticks: u64,
+    /// Decisions that failed (panicked) and were taken as none.
+    pub decisions_failed: u64,
     /// Ticks decided (odometry messages handled).
     pub ticks: u64,
     /// Beacon-cell subscribers declared over the run.
@@ -118,6 +133,7 @@ pub(crate) fn write_counts(
         path,
         json!({
             "rejected": rejected, "shield_ticks": counts.shield_ticks,
+            "decisions_failed": counts.decisions_failed,
             "received": received, "ticks": counts.ticks, "peak_rss_kb": usage::peak_rss_kb(),
             "declarations": counts.declarations, "peak_subscriptions": counts.peak_subscriptions,
             "decision_us": counts.decision_us,

@@ -368,3 +368,114 @@ impl Sensor {
             .collect()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use etiquette_common::consensus::Policy;
+    use etiquette_common::run::{BusSecurity, RunRoad};
+    use etiquette_common::scenario::Scenario;
+
+    use super::*;
+
+    // small cells, so that two places of the short smoke arms fall in different ones
+    const CELL_M: f64 = 5.0;
+
+    /// A sensor for the first vehicle of the smoke scenario, and the road.
+    fn sensor() -> (Sensor, Manifest, RunRoad) {
+        let scenario = Scenario::parse_toml(
+            include_str!("../../scenarios/cross-smoke.toml"),
+            "cross-smoke.toml",
+        )
+        .expect("the smoke scenario parses");
+        let road = RunRoad::new(&scenario).expect("its road builds");
+        let m = Manifest {
+            demand: scenario.draw_demand(1),
+            scenario,
+            seed: 1,
+            policy: Policy::LeastAction,
+            mode: ClockMode::Lockstep,
+            prefix: "sense-test".into(),
+            version: "test".into(),
+            bus: BusSecurity::Secured,
+        };
+        let me = m.demand[0].id.clone();
+        (Sensor::new(me, &m, road.routes.clone()), m, road)
+    }
+
+    /// Hands `sensor` a beacon of arrival `i` at rest `s` m along its route,
+    /// stamped `k`, on the key of its cell; returns that cell.
+    fn hear(
+        sensor: &mut Sensor,
+        m: &Manifest,
+        road: &RunRoad,
+        i: usize,
+        s: f64,
+        k: u64,
+    ) -> (i64, i64) {
+        let a = &m.demand[i];
+        let pose = road.routes[a.route_index].path.pose_at(s);
+        let b = Beacon {
+            id: a.id.clone(),
+            k,
+            route: a.route_index as u32,
+            s,
+            v: 0.0,
+            a: 0.0,
+            x: pose.position.x,
+            y: pose.position.y,
+            heading: 0.0,
+            length: m.scenario.params.length_m,
+            entered_at: 0.0,
+            hazard: false,
+        };
+        let cell = cell_of(b.x, b.y, CELL_M);
+        let key = Keys::new(&m.prefix).beacon(cell.0, cell.1, &b.id);
+        sensor.receive(&key, &wire::encode(&Message::Beacon(b)), Instant::now());
+        cell
+    }
+
+    fn known_ids(sensor: &Sensor, k: u64) -> Vec<VehicleId> {
+        sensor.known(k).into_iter().map(|kn| kn.beacon.id).collect()
+    }
+
+    #[test]
+    fn a_vehicle_last_heard_in_a_cell_no_longer_watched_is_forgotten() {
+        let (mut sensor, m, road) = sensor();
+        let (near, far) = (m.demand[1].id.clone(), m.demand[2].id.clone());
+        // the near one at its route's start, the far one near its end
+        let far_s = road.routes[m.demand[2].route_index].path.length() - 8.0;
+        let mut cells = (BTreeSet::new(), BTreeSet::new());
+        for k in 1..=3 {
+            cells.0.insert(hear(&mut sensor, &m, &road, 1, 1.0, k));
+            cells.1.insert(hear(&mut sensor, &m, &road, 2, far_s, k));
+            sensor.deliver(k, Instant::now());
+        }
+        assert!(
+            cells.0.is_disjoint(&cells.1),
+            "the two rest in different cells: {cells:?}, {far_s}"
+        );
+        assert_eq!(
+            known_ids(&sensor, 4),
+            vec![near.clone(), far.clone()],
+            "rejected: {:?}",
+            sensor.rejected
+        );
+
+        // watching every cell either was heard in forgets no one
+        let all: BTreeSet<_> = cells.0.union(&cells.1).copied().collect();
+        sensor.forget_outside(&all, CELL_M);
+        assert_eq!(known_ids(&sensor, 4), vec![near.clone(), far.clone()]);
+
+        // dropping the far one's cell forgets it, and only it
+        sensor.forget_outside(&cells.0, CELL_M);
+        assert_eq!(known_ids(&sensor, 4), vec![near.clone()]);
+
+        // heard again there, it is known again
+        for k in 4..=5 {
+            hear(&mut sensor, &m, &road, 2, far_s, k);
+            hear(&mut sensor, &m, &road, 1, 1.0, k);
+            sensor.deliver(k, Instant::now());
+        }
+        assert_eq!(known_ids(&sensor, 6), vec![near, far]);
+    }
+}

@@ -283,12 +283,13 @@ pub fn verdict(s: &Summary) -> String {
         p => format!(", policy {p}{}", grants(s)),
     };
     format!(
-        "{}{}: {} vehicles, {} completed, {} violations, min separation {}, pairwise agreement {} ({} episodes), group {}, commit agreement {}, throughput {:.0} veh/h, mean delay {:.2} s, mean batch {:.2} (seed {}{policy_note}{}, {:.1} s wall for {:.1} s simulated{})",
+        "{}{}: {} vehicles, {} completed, {} violations{}, min separation {}, pairwise agreement {} ({} episodes), group {}, commit agreement {}, throughput {:.0} veh/h, mean delay {:.2} s, mean batch {:.2} (seed {}{policy_note}{}, {:.1} s wall for {:.1} s simulated{})",
         headline,
         reason(s),
         s.vehicles,
         s.completed,
         s.violations,
+        failed_decisions(s),
         s.min_separation_m.map_or("n/a".into(), |m| format!("{m:.2} m")),
         ratio(s.pairwise_agreement, 4),
         s.disagreement_episodes.len(),
@@ -303,6 +304,17 @@ pub fn verdict(s: &Summary) -> String {
         s.sim_s,
         decision_tail(s)
     )
+}
+
+/// `, N DECISIONS FAILED (…)` when an agent's decision panicked and was
+/// taken as none: a defect the run survived, never to be read past.
+fn failed_decisions(s: &Summary) -> String {
+    match s.extra.get("decisions_failed").and_then(serde_json::Value::as_u64) {
+        Some(n) if n > 0 => format!(
+            ", {n} DECISIONS FAILED (a defect: the vehicle held instead; `decision_failed` in events.jsonl has the snapshot)"
+        ),
+        _ => String::new(),
+    }
 }
 
 /// ` (grants N, rejections N, missed N)` under `--policy reservation`.

@@ -36,8 +36,50 @@ pub(crate) fn behind_lost(vehicles: &[Vehicle], ahead: &[Option<(f64, usize)>]) 
 /// zone if it still can; otherwise keep going at no less than the crossing
 /// speed, through the zone and on to the end of its route, where it leaves
 /// like any other (stopping just past a zone would trap its followers
-/// inside it). It stays an obstacle in the separation check throughout.
-pub(crate) fn lost_vehicle_accel(v: &Vehicle, p: &etiquette_common::Params) -> f64 {
+/// inside it). Either way it never runs into the vehicle its range sensor
+/// sees ahead (`lead`: the gap (m) to that vehicle's rear and its speed),
+/// as its own agent would not have ([`follow_limit`]). It stays an
+/// obstacle in the separation check throughout.
+pub(crate) fn lost_vehicle_accel(
+    v: &Vehicle,
+    lead: Option<(f64, f64)>,
+    p: &etiquette_common::Params,
+) -> f64 {
+    route_accel(v, p).min(follow_limit(v.state.v, lead, p))
+}
+
+/// The largest acceleration (m/s²; `-b_max` when none is) after which a
+/// vehicle at speed `v` can still stop [`gap_min_m`] short of where its
+/// leader (`lead`: gap (m), speed) would stop braking at `b_max` from now:
+/// the tick's travel plus the stopping distance from the speed it ends
+/// with fits the gap. Without a leader in range, `a_max`.
+///
+/// Without it, a lost vehicle at rest just past its line, queued behind a
+/// stopped one, drove into it at the crossing speed (the 4 × 4 grid of
+/// `scenarios/grid.toml`: 198 ticks of violation at 0.92 m).
+///
+/// [`gap_min_m`]: etiquette_common::Params::gap_min_m
+pub(crate) fn follow_limit(v: f64, lead: Option<(f64, f64)>, p: &etiquette_common::Params) -> f64 {
+    let Some((gap, v_lead)) = lead else {
+        return p.a_max_mps2;
+    };
+    let (b, dt) = (p.b_max_mps2, p.tick_s);
+    let room = gap + v_lead * v_lead / (2.0 * b) - p.gap_min_m;
+    // the end speed w solves (v + w)·dt/2 + w²/(2b) = room
+    let disc = dt * dt / 4.0 - 2.0 * (v * dt / 2.0 - room) / b;
+    if disc < 0.0 {
+        return -b;
+    }
+    let w = b * (disc.sqrt() - dt / 2.0);
+    if w < 0.0 {
+        return -b;
+    }
+    ((w - v) / dt).clamp(-b, p.a_max_mps2)
+}
+
+/// What the route asks of a lost vehicle: stop before the next zone's line,
+/// or, past it, go on through.
+fn route_accel(v: &Vehicle, p: &etiquette_common::Params) -> f64 {
     let stop = v.state.v * v.state.v / (2.0 * p.b_max_mps2);
     let keep_going = ((p.v_cross_mps - v.state.v) / p.tick_s).clamp(0.0, p.a_max_mps2);
     match v.zones.iter().find(|z| !z.3) {
@@ -75,6 +117,61 @@ mod tests {
             done_sent: false,
             arrival_s: 0.0,
         }
+    }
+
+    /// A lost vehicle driven by [`lost_vehicle_accel`] for `ticks` behind a
+    /// leader that drives `lead_u` (m/s²) and starts `gap` m ahead: the
+    /// smallest gap seen.
+    fn closest(v0: f64, gap: f64, v_lead: f64, lead_u: f64, ticks: usize) -> f64 {
+        let p = etiquette_common::Params::default();
+        let mut lost = vehicle("lost", 0, 0.0, v0, Status::Lost);
+        let mut lead = VehicleState {
+            s: gap + p.length_m,
+            v: v_lead,
+            a: 0.0,
+        };
+        let mut least = gap;
+        for _ in 0..ticks {
+            let g = lead.s - p.length_m - lost.state.s;
+            let u = lost_vehicle_accel(&lost, Some((g, lead.v)), &p);
+            lost.state = etiquette_common::dynamics::step(lost.state, u, p.tick_s, &p);
+            lead = etiquette_common::dynamics::step(lead, lead_u, p.tick_s, &p);
+            least = least.min(lead.s - p.length_m - lost.state.s);
+        }
+        least
+    }
+
+    #[test]
+    fn a_lost_vehicle_never_runs_into_the_one_ahead() {
+        let p = etiquette_common::Params::default();
+        // past every zone (none left), so the route alone says: keep going
+        let lost = vehicle("lost", 0, 0.0, 0.0, Status::Lost);
+        assert!(lost_vehicle_accel(&lost, None, &p) > 0.0);
+        // at rest 2 m behind a stopped vehicle: it stays at rest
+        assert!(closest(0.0, p.gap_min_m, 0.0, 0.0, 300) >= p.gap_min_m - 1e-9);
+        // fast, behind one braking hard or standing: never within ε
+        for (v0, gap, v_lead, u) in [
+            (3.0, 10.0, 0.0, 0.0),
+            (6.0, 15.0, 6.0, -p.b_max_mps2),
+            (3.0, 3.0, 3.0, -p.b_max_mps2),
+            (0.0, 2.5, 0.5, 0.0),
+        ] {
+            let least = closest(v0, gap, v_lead, u, 600);
+            assert!(
+                least >= p.epsilon_m,
+                "{v0} m/s {gap} m behind {v_lead} m/s at {u}: {least} m"
+            );
+        }
+        // behind one that drives away, it follows (it is not stuck)
+        let p0 = etiquette_common::Params::default();
+        let mut lost = vehicle("lost", 0, 0.0, 0.0, Status::Lost);
+        lost.state = etiquette_common::dynamics::step(
+            lost.state,
+            lost_vehicle_accel(&lost, Some((10.0, 3.0)), &p0),
+            p0.tick_s,
+            &p0,
+        );
+        assert!(lost.state.v > 0.0);
     }
 
     #[test]

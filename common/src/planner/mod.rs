@@ -621,8 +621,15 @@ fn stop_and_go_plan(shape: &StopShape, v0: f64, t: f64, occ: f64) -> Option<Plan
 
 /// A vehicle whose front is inside the zone: hold speed if at least `v_c`,
 /// else accelerate at `a_max` towards `v_c`, until the rear is out.
+///
+/// A front can be further in than the zone the solver sees is long (`x <
+/// −occ`): a member's own stretch of a zone is longer than the solver's
+/// common one where a lane merges or splits there. Its rear counts as out
+/// now. (Before, the root of a negative distance made the plan NaN, and
+/// every agent that planned behind it panicked: nine of the 4 × 4 grid's
+/// at one tick, a vehicle 14 m into a zone the solver saw as 11 m long.)
 fn in_zone_plan(x: f64, v0: f64, occ: f64, p: &Params) -> Plan {
-    let exit = x + occ;
+    let exit = (x + occ).max(0.0);
     let target = p.v_cross_mps.max(v0).min(p.v_max_mps);
     let a = p.a_max_mps2;
     let (dur, t_out) = if v0 >= target {

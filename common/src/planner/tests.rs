@@ -258,3 +258,72 @@ fn follower_keeps_gap_at_every_instant() {
     }
     assert!(fol.v_in <= lead.v_in + 1e-12);
 }
+
+/// A distance to the entry (m) or a speed (m/s) drawn with its edge cases:
+/// exactly zero, a hair either side of it, and the ordinary range.
+fn edgy(lo: f64, hi: f64) -> impl Strategy<Value = f64> {
+    prop_oneof![Just(0.0), Just(1e-12), Just(-1e-12), Just(1e-9), lo..hi,]
+}
+
+/// A required entry (s): none, unbounded, now, or an ordinary one.
+fn entry() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        Just(f64::NEG_INFINITY),
+        Just(f64::INFINITY),
+        Just(1e300),
+        Just(0.0),
+        0.0f64..40.0,
+    ]
+}
+
+/// Every piece of a plan has a finite, non-negative duration and finite
+/// motion: what every gap check downstream (`Trajectory::at`) relies on.
+fn finite(pl: &Plan) -> bool {
+    let tr = pl.trajectory();
+    [pl.t_in, pl.t_out, pl.v_in, pl.energy]
+        .iter()
+        .all(|x| !x.is_nan())
+        && tr
+            .segments()
+            .iter()
+            .all(|s| s.dur.is_finite() && s.dur >= 0.0 && s.v0.is_finite() && s.a0.is_finite())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(5000))]
+
+    /// Planning never yields a NaN: for any approach, at rest or not,
+    /// before or inside its zone (and exactly at its entry), down a chain of
+    /// three on one lane at any spacing, and for any required entry,
+    /// unbounded ones included. A NaN piece once panicked nine agents of the
+    /// 4 × 4 grid at one tick (behind a queue standing inside a zone); the
+    /// input that did it was not kept, and this has not found it.
+    #[test]
+    fn no_plan_is_nan_down_a_chain_of_three(
+        x0 in edgy(-30.0, 30.0),
+        v0 in edgy(0.0, 8.0).prop_map(f64::abs),
+        r0 in entry(),
+        sp1 in prop_oneof![Just(0.0), Just(4.5), Just(6.5), -2.0f64..20.0],
+        v1 in edgy(0.0, 8.0).prop_map(f64::abs),
+        r1 in entry(),
+        sp2 in prop_oneof![Just(0.0), Just(4.5), Just(6.5), -2.0f64..20.0],
+        v2 in edgy(0.0, 8.0).prop_map(f64::abs),
+        r2 in entry(),
+    ) {
+        let params = p();
+        let a0 = Approach { entry_m: x0, speed_mps: v0 };
+        let Some(l0) = plan(&a0, r0, None, &params) else { return Ok(()) };
+        prop_assert!(finite(&l0), "l0 {l0:?}");
+        let a1 = Approach { entry_m: x0 + sp1, speed_mps: v1 };
+        let planner = Planner::new(&a1, Some(Leader { plan: &l0, offset_m: sp1 }), &params);
+        let Some(l1) = planner.search(r1, Search::Bisect) else { return Ok(()) };
+        prop_assert!(finite(&l1), "l1 {l1:?} behind {l0:?}");
+        if let Some(every) = planner.search(r1, Search::Every) {
+            prop_assert!(finite(&every), "l1 (every) {every:?} behind {l0:?}");
+        }
+        let a2 = Approach { entry_m: x0 + sp1 + sp2, speed_mps: v2 };
+        if let Some(l2) = plan(&a2, r2, Some(Leader { plan: &l1, offset_m: sp2 }), &params) {
+            prop_assert!(finite(&l2), "l2 {l2:?} behind {l1:?}");
+        }
+    }
+}

@@ -52,6 +52,9 @@ pub struct AgentCounts {
     pub rejected: BTreeMap<String, u64>,
     /// Ticks on which a shield held a vehicle back, over all agents.
     pub shield_ticks: u64,
+    /// Decisions that failed (a defect caught: the vehicle held instead),
+    /// over all agents.
+    pub decisions_failed: u64,
     /// Faults injected, over all agents.
     pub faults: u64,
     /// Beacon-key payloads the agents heard, over all agents.
@@ -133,6 +136,7 @@ pub fn merge_agent_records(run_dir: &Path) -> Result<AgentCounts, String> {
             }
             let n = |k: &str| v.get(k).and_then(Value::as_u64);
             out.shield_ticks += n("shield_ticks").unwrap_or(0);
+            out.decisions_failed += n("decisions_failed").unwrap_or(0);
             out.received += n("received").unwrap_or(0);
             out.agent_ticks += n("ticks").unwrap_or(0);
             out.peak_rss_kb.extend(n("peak_rss_kb"));

@@ -422,6 +422,7 @@ pub fn summarize(
     }
     extra.insert("faults_injected".into(), counts.faults.into());
     extra.insert("shield_ticks".into(), counts.shield_ticks.into());
+    extra.insert("decisions_failed".into(), counts.decisions_failed.into());
     if counts.agent_ticks > 0 {
         let per_tick = counts.received as f64 / counts.agent_ticks as f64;
         extra.insert(
