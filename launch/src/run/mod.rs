@@ -54,6 +54,9 @@ pub use options::{
     Security,
 };
 
+/// How many ports of its own choosing the launcher tries for its router.
+const PORT_ATTEMPTS: u32 = 5;
+
 /// Simulated seconds by which an agent is started before the world needs
 /// it up (`agent_ready_lead_s` before its arrival).
 pub const SPAWN_MARGIN_S: f64 = 1.0;
@@ -183,24 +186,6 @@ pub async fn run(
     )
     .map_err(|e| format!("cannot write {}: {e}", manifest_path.display()))?;
 
-    // The bus: an embedded router, or external ones.
-    let endpoints = if opts.connect.is_empty() {
-        let listen = match &opts.listen {
-            Some(l) => l.clone(),
-            None => format!("tcp/127.0.0.1:{}", bus::free_loopback_port()?),
-        };
-        vec![listen]
-    } else {
-        opts.connect.clone()
-    };
-    let mode = if opts.connect.is_empty() {
-        BusMode::Router {
-            listen: endpoints.clone(),
-            connect: Vec::new(),
-        }
-    } else {
-        BusMode::Client(endpoints.clone())
-    };
     let keys = Keys::new(&prefix);
     let ids: Vec<_> = demand.iter().map(|a| a.id.clone()).collect();
     let road = RunRoad::new(&scenario).map_err(|e| format!("road: {e}"))?;
@@ -228,14 +213,48 @@ pub async fn run(
         }
         Security::Insecure => None,
     };
-    let mut config = bus::config(&mode)?;
-    match (&secrets, &opts.security) {
-        // a client of its host's router, as the launcher
-        (Some(s), Security::Given(_)) => bus::authenticate(&mut config, &s.launcher)?,
-        (Some(s), _) => bus::guard(&mut config, &s.dictionary, &s.acl)?,
-        (None, _) => {}
-    }
-    let session = bus::open_config(config).await?;
+    // The bus: an embedded router, or external ones. A port of our own
+    // choosing can be taken by another process between finding it free and
+    // binding it (a sweep beside a test suite lost a run to that): then
+    // choose again, a few times.
+    let own_port = opts.connect.is_empty() && opts.listen.is_none();
+    let mut attempt = 0;
+    let (endpoints, session) = loop {
+        attempt += 1;
+        let endpoints = if opts.connect.is_empty() {
+            let listen = match &opts.listen {
+                Some(l) => l.clone(),
+                None => format!("tcp/127.0.0.1:{}", bus::free_loopback_port()?),
+            };
+            vec![listen]
+        } else {
+            opts.connect.clone()
+        };
+        let mode = if opts.connect.is_empty() {
+            BusMode::Router {
+                listen: endpoints.clone(),
+                connect: Vec::new(),
+            }
+        } else {
+            BusMode::Client(endpoints.clone())
+        };
+        let mut config = bus::config(&mode)?;
+        match (&secrets, &opts.security) {
+            // a client of its host's router, as the launcher
+            (Some(s), Security::Given(_)) => bus::authenticate(&mut config, &s.launcher)?,
+            (Some(s), _) => bus::guard(&mut config, &s.dictionary, &s.acl)?,
+            (None, _) => {}
+        }
+        match bus::open_config(config).await {
+            Ok(session) => break (endpoints, session),
+            Err(e)
+                if own_port && attempt < PORT_ATTEMPTS && e.contains("Address already in use") =>
+            {
+                tracing::warn!(endpoint = %endpoints.join(" "), attempt, "the router's port was taken: choosing another");
+            }
+            Err(e) => return Err(e),
+        }
+    };
     if let (Some(s), Security::Secured { .. }, true) = (&secrets, &opts.security, opts.progress) {
         // the one place a generated password is shown
         let password = if s.observer_generated {
