@@ -220,9 +220,5 @@ impl Shield<'_> {
 /// or has left without its last beacon arriving, would be missed or
 /// haunt the lane).
 pub fn follow_guard(odom: &Odometry, u: f64, p: &Params) -> f64 {
-    let Some(lead) = odom.lead else {
-        return f64::INFINITY;
-    };
-    let room = lead.gap_m + lead.v * lead.v / (2.0 * p.b_max_mps2) - p.gap_min_m;
-    shield::hold(room + shield::STOP_MARGIN_M, odom.v, u, p).unwrap_or(-p.b_max_mps2)
+    shield::follow(odom.lead, odom.v, u, p)
 }

@@ -58,6 +58,7 @@
 
 use crate::dynamics::{step, VehicleState};
 use crate::turns::Turns;
+use crate::wire::Lead;
 use crate::Params;
 
 /// How far before the zone entry (m) a stoppable vehicle can come to rest.
@@ -275,6 +276,19 @@ pub fn may_commit(others: &[Seen], blind: bool, turns: &Turns, p: &Params) -> bo
         && proofs(others, &[], &[], |_, _| None, turns, p)
             .into_iter()
             .all(|x| x)
+}
+
+/// The largest acceleration `≤ u` (m/s²) that keeps a vehicle at `v` m/s
+/// able to stop, at `b_max`, `gap_min` behind the point where the vehicle
+/// its range sensor sees ahead (`lead`) would stop at `b_max`; infinite
+/// without one. The agents' car following, and the world's for a vehicle
+/// whose agent is lost.
+pub fn follow(lead: Option<Lead>, v: f64, u: f64, p: &Params) -> f64 {
+    let Some(lead) = lead else {
+        return f64::INFINITY;
+    };
+    let room = lead.gap_m + lead.v * lead.v / (2.0 * p.b_max_mps2) - p.gap_min_m;
+    hold(room + STOP_MARGIN_M, v, u, p).unwrap_or(-p.b_max_mps2)
 }
 
 /// The largest acceleration `≤ u` that leaves a vehicle `x` m before the

@@ -1,7 +1,8 @@
 //! Vehicles whose agent is lost: how the world drives them, and which
 //! vehicles are stopped behind them.
 
-use etiquette_common::shield::STOP_MARGIN_M;
+use etiquette_common::shield::{self, STOP_MARGIN_M};
+use etiquette_common::wire::Lead;
 
 use crate::{Status, Vehicle, STILL_MPS};
 
@@ -37,44 +38,18 @@ pub(crate) fn behind_lost(vehicles: &[Vehicle], ahead: &[Option<(f64, usize)>]) 
 /// speed, through the zone and on to the end of its route, where it leaves
 /// like any other (stopping just past a zone would trap its followers
 /// inside it). Either way it never runs into the vehicle its range sensor
-/// sees ahead (`lead`: the gap (m) to that vehicle's rear and its speed),
-/// as its own agent would not have ([`follow_limit`]). It stays an
+/// sees ahead (`lead`), by the agents' own car following
+/// ([`shield::follow`]): without it, a lost vehicle at rest just past its
+/// line, queued behind a stopped one, drove into it at the crossing speed
+/// (`scenarios/grid.toml`: 198 ticks of violation at 0.92 m). It stays an
 /// obstacle in the separation check throughout.
 pub(crate) fn lost_vehicle_accel(
     v: &Vehicle,
-    lead: Option<(f64, f64)>,
+    lead: Option<Lead>,
     p: &etiquette_common::Params,
 ) -> f64 {
-    route_accel(v, p).min(follow_limit(v.state.v, lead, p))
-}
-
-/// The largest acceleration (m/s²; `-b_max` when none is) after which a
-/// vehicle at speed `v` can still stop [`gap_min_m`] short of where its
-/// leader (`lead`: gap (m), speed) would stop braking at `b_max` from now:
-/// the tick's travel plus the stopping distance from the speed it ends
-/// with fits the gap. Without a leader in range, `a_max`.
-///
-/// Without it, a lost vehicle at rest just past its line, queued behind a
-/// stopped one, drove into it at the crossing speed (the 4 × 4 grid of
-/// `scenarios/grid.toml`: 198 ticks of violation at 0.92 m).
-///
-/// [`gap_min_m`]: etiquette_common::Params::gap_min_m
-pub(crate) fn follow_limit(v: f64, lead: Option<(f64, f64)>, p: &etiquette_common::Params) -> f64 {
-    let Some((gap, v_lead)) = lead else {
-        return p.a_max_mps2;
-    };
-    let (b, dt) = (p.b_max_mps2, p.tick_s);
-    let room = gap + v_lead * v_lead / (2.0 * b) - p.gap_min_m;
-    // the end speed w solves (v + w)·dt/2 + w²/(2b) = room
-    let disc = dt * dt / 4.0 - 2.0 * (v * dt / 2.0 - room) / b;
-    if disc < 0.0 {
-        return -b;
-    }
-    let w = b * (disc.sqrt() - dt / 2.0);
-    if w < 0.0 {
-        return -b;
-    }
-    ((w - v) / dt).clamp(-b, p.a_max_mps2)
+    let u = route_accel(v, p);
+    u.min(shield::follow(lead, v.state.v, u, p))
 }
 
 /// What the route asks of a lost vehicle: stop before the next zone's line,
@@ -133,7 +108,14 @@ mod tests {
         let mut least = gap;
         for _ in 0..ticks {
             let g = lead.s - p.length_m - lost.state.s;
-            let u = lost_vehicle_accel(&lost, Some((g, lead.v)), &p);
+            let u = lost_vehicle_accel(
+                &lost,
+                Some(Lead {
+                    gap_m: g,
+                    v: lead.v,
+                }),
+                &p,
+            );
             lost.state = etiquette_common::dynamics::step(lost.state, u, p.tick_s, &p);
             lead = etiquette_common::dynamics::step(lead, lead_u, p.tick_s, &p);
             least = least.min(lead.s - p.length_m - lost.state.s);
@@ -167,7 +149,14 @@ mod tests {
         let mut lost = vehicle("lost", 0, 0.0, 0.0, Status::Lost);
         lost.state = etiquette_common::dynamics::step(
             lost.state,
-            lost_vehicle_accel(&lost, Some((10.0, 3.0)), &p0),
+            lost_vehicle_accel(
+                &lost,
+                Some(Lead {
+                    gap_m: 10.0,
+                    v: 3.0,
+                }),
+                &p0,
+            ),
             p0.tick_s,
             &p0,
         );

@@ -331,7 +331,7 @@ pub async fn run(
             })
             .collect();
         clock.lap("prepare");
-        for (v, lead) in vehicles.iter_mut().zip(leads) {
+        for (v, &lead) in vehicles.iter_mut().zip(&leads) {
             if v.status == Status::Done && v.done_sent {
                 continue;
             }
@@ -455,16 +455,12 @@ pub async fn run(
         clock.lap("commands");
         // 4. integrate (a lost vehicle follows what its range sensor saw at
         // the tick's start, as an agent's command does)
-        let lead_of: Vec<Option<(f64, f64)>> = ahead
-            .iter()
-            .map(|a| a.map(|(gap, j)| (gap, vehicles[j].state.v)))
-            .collect();
         for (i, v) in vehicles.iter_mut().enumerate() {
             if v.status == Status::Done {
                 continue;
             }
             let u = match (v.status, v.cmd) {
-                (Status::Lost, _) => lost_vehicle_accel(v, lead_of.get(i).copied().flatten(), &p),
+                (Status::Lost, _) => lost_vehicle_accel(v, leads.get(i).copied().flatten(), &p),
                 (_, Some((ck, u))) if ck == k || m.mode == ClockMode::Realtime => u,
                 _ => -p.b_max_mps2,
             };
