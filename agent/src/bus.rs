@@ -18,7 +18,7 @@ use zenoh::Session;
 
 use crate::announcements::Announcements;
 use crate::reserve::Reserver;
-use crate::sense::Sensor;
+use crate::sense::{Cell, Sensor};
 use crate::AgentError;
 
 /// A zenoh failure, as the agent reports it.
@@ -47,43 +47,101 @@ pub(crate) async fn publish(
         .map_err(bus)
 }
 
-/// Subscribes the beacon cells `wanted` (of side `cell_m`) into `sensor`
-/// and drops the subscriptions in `subs` to any other cell, forgetting
-/// what was last heard there; the number of subscribers it declared.
-pub(crate) async fn resubscribe(
-    session: &Session,
-    keys: &Keys,
-    sensor: &Arc<Mutex<Sensor>>,
-    subs: &mut BTreeMap<(i64, i64), Subscriber<()>>,
-    wanted: &BTreeSet<(i64, i64)>,
-    cell_m: f64,
-) -> Result<usize, AgentError> {
-    let mut declared = 0;
-    if subs.keys().any(|c| !wanted.contains(c)) {
-        subs.retain(|c, _| wanted.contains(c));
-        if let Ok(mut sn) = sensor.lock() {
-            sn.forget_outside(wanted, cell_m);
-        }
-    }
-    for &(cx, cy) in wanted {
-        if subs.contains_key(&(cx, cy)) {
-            continue;
-        }
-        let sn = Arc::clone(sensor);
-        let sub = session
-            .declare_subscriber(keys.cell(cx, cy))
-            .callback(move |sample| {
-                if let Ok(mut sn) = sn.lock() {
-                    let bytes = sample.payload().to_bytes();
-                    sn.receive(sample.key_expr().as_str(), &bytes, Instant::now());
+/// The beacon cells an agent subscribes to, as its vehicle moves: a
+/// subscriber per cell, and the cells it stopped watching at an earlier
+/// tick, whose subscribers go at the next (see [`Sensor::watch`] for why
+/// a lockstep run needs both halves).
+#[derive(Default)]
+pub(crate) struct Watched {
+    subs: BTreeMap<Cell, Subscriber<()>>,
+    dropping: BTreeSet<Cell>,
+    /// Subscribers declared so far.
+    pub declarations: usize,
+    /// The most cells subscribed at once.
+    pub peak: usize,
+}
+
+impl Watched {
+    /// Watches the cells `wanted` (of side `cell_m`) from tick `k` on
+    /// (`None`: before the vehicle entered), into `sensor`, before the
+    /// agent's command of `k`:
+    /// - a cell newly wanted gets its subscriber now;
+    /// - a cell no longer wanted is dropped from the sensor's window after
+    ///   `k`, and its subscriber at the next call;
+    /// - the sensor forgets every other vehicle last heard outside `wanted`.
+    pub(crate) async fn update(
+        &mut self,
+        session: &Session,
+        keys: &Keys,
+        sensor: &Arc<Mutex<Sensor>>,
+        wanted: &BTreeSet<Cell>,
+        k: Option<u64>,
+        cell_m: f64,
+    ) -> Result<(), AgentError> {
+        // (subscribers are dropped after the sensor's lock is released: a
+        // callback may be waiting for it)
+        let mut gone: Vec<Subscriber<()>> = Vec::new();
+        let new = {
+            let mut sn = sensor
+                .lock()
+                .map_err(|_| AgentError::Bus("sensor poisoned".into()))?;
+            // dropped at an earlier tick: gone now, unless wanted again
+            for cell in std::mem::take(&mut self.dropping) {
+                if wanted.contains(&cell) {
+                    sn.watch(cell, k);
+                } else {
+                    gone.extend(self.subs.remove(&cell));
+                    sn.unwatch(cell);
                 }
-            })
-            .await
-            .map_err(bus)?;
-        subs.insert((cx, cy), sub);
-        declared += 1;
+            }
+            for &cell in self.subs.keys().filter(|c| !wanted.contains(c)) {
+                match k {
+                    Some(k) => {
+                        sn.unwatch_after(cell, k);
+                        self.dropping.insert(cell);
+                    }
+                    None => sn.unwatch(cell),
+                }
+            }
+            if k.is_none() {
+                let unwanted: Vec<Cell> = self
+                    .subs
+                    .keys()
+                    .filter(|c| !wanted.contains(c))
+                    .copied()
+                    .collect();
+                gone.extend(unwanted.iter().filter_map(|c| self.subs.remove(c)));
+            }
+            sn.forget_outside(wanted, cell_m);
+            let new: Vec<Cell> = wanted
+                .iter()
+                .filter(|c| !self.subs.contains_key(c))
+                .copied()
+                .collect();
+            for &cell in &new {
+                sn.watch(cell, k);
+            }
+            new
+        };
+        drop(gone);
+        for (cx, cy) in new {
+            let sn = Arc::clone(sensor);
+            let sub = session
+                .declare_subscriber(keys.cell(cx, cy))
+                .callback(move |sample| {
+                    if let Ok(mut sn) = sn.lock() {
+                        let bytes = sample.payload().to_bytes();
+                        sn.receive(sample.key_expr().as_str(), &bytes, Instant::now());
+                    }
+                })
+                .await
+                .map_err(bus)?;
+            self.subs.insert((cx, cy), sub);
+            self.declarations += 1;
+        }
+        self.peak = self.peak.max(self.subs.len());
+        Ok(())
     }
-    Ok(declared)
 }
 
 /// The world's clock: each tick's start delivers to `sensor` what is due

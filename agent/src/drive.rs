@@ -24,11 +24,10 @@ use etiquette_common::turns::{Binding, Turns, BIND_MARK_M};
 use etiquette_common::wire::{Announce, Beacon, Command, Message};
 use etiquette_common::{Params, VehicleId};
 use serde_json::json;
-use zenoh::pubsub::Subscriber;
 use zenoh::Session;
 
 use crate::announcements::Announcements;
-use crate::bus::{self, bus, publish, resubscribe, Sent};
+use crate::bus::{self, bus, publish, Sent, Watched};
 use crate::chain::{next_chain, ordered_plan};
 use crate::sense::Sensor;
 use crate::{guard, record, reserve, usage, AgentConfig, AgentError};
@@ -158,12 +157,17 @@ pub async fn run(
         }
         cells
     };
-    let mut subs: BTreeMap<(i64, i64), Subscriber<()>> = BTreeMap::new();
-    let wanted = watched(0.0);
-    // subscriber declarations so far, and the most cells watched at once
-    let mut declarations =
-        resubscribe(&session, &keys, &sensor, &mut subs, &wanted, sensing.cell_m).await?;
-    let mut peak_subscriptions = subs.len();
+    let mut cells = Watched::default();
+    cells
+        .update(
+            &session,
+            &keys,
+            &sensor,
+            &watched(0.0),
+            None,
+            sensing.cell_m,
+        )
+        .await?;
 
     // The world's clock, so that beacons stamped far from now can be told
     // apart even before this vehicle's first odometry, and so that what is
@@ -265,12 +269,31 @@ pub async fn run(
         ticks += 1;
         // 1. what was heard up to now; the snapshot of k − 1, own
         // published state included
-        let (known, blind) = {
+        {
             let mut sn = sensor
                 .lock()
                 .map_err(|_| AgentError::Bus("sensor poisoned".into()))?;
+            sn.enter(k, Instant::now());
             sn.deliver(k, Instant::now());
             record::write_faults(&mut faults_out, k, t, sn.take_faults())?;
+        }
+        // keep the disc and the zones not yet left subscribed as it moves:
+        // before this tick's command, so that a new cell's subscriber
+        // hears every beacon stamped after this tick
+        cells
+            .update(
+                &session,
+                &keys,
+                &sensor,
+                &watched(odom.s),
+                Some(k),
+                sensing.cell_m,
+            )
+            .await?;
+        let (known, blind) = {
+            let sn = sensor
+                .lock()
+                .map_err(|_| AgentError::Bus("sensor poisoned".into()))?;
             (sn.known(k), sn.blind(k, BLIND_TICKS))
         };
         if let Some(an) = &announced {
@@ -695,13 +718,6 @@ pub async fn run(
         }
         decision_us.push(took);
         own_last = Some(beacon);
-        // keep the disc and the zones not yet left subscribed as it moves
-        let wanted = watched(odom.s);
-        if wanted.len() != subs.len() || !wanted.iter().all(|c| subs.contains_key(c)) {
-            declarations +=
-                resubscribe(&session, &keys, &sensor, &mut subs, &wanted, sensing.cell_m).await?;
-            peak_subscriptions = peak_subscriptions.max(subs.len());
-        }
     }
     audit.flush()?;
     faults_out.flush()?;
@@ -709,8 +725,8 @@ pub async fn run(
         shield_ticks,
         decisions_failed,
         ticks,
-        declarations,
-        peak_subscriptions,
+        declarations: cells.declarations,
+        peak_subscriptions: cells.peak,
         decision_us,
         decision_cpu_us,
         slowest,

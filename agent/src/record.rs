@@ -103,7 +103,8 @@ pub(crate) struct Counts {
 }
 
 /// Writes the counts file at `path`: `counts`, the process's peak memory,
-/// what `sensor` received and rejected, and under `--policy announce` or
+/// what `sensor` received, rejected and heard outside its cells' windows
+/// (in flight while a subscription changed), and under `--policy announce` or
 /// `--policy reservation` the same of the announcements or reservations.
 pub(crate) fn write_counts(
     path: &Path,
@@ -112,9 +113,9 @@ pub(crate) fn write_counts(
     announced: Option<&Mutex<Announcements>>,
     reserver: Option<&Mutex<Reserver>>,
 ) -> io::Result<()> {
-    let (rejected, received) = sensor
+    let (rejected, received, unwatched) = sensor
         .lock()
-        .map(|sn| (sn.rejected.clone(), sn.received))
+        .map(|sn| (sn.rejected.clone(), sn.received, sn.unwatched))
         .unwrap_or_default();
     let reservations = reserver.and_then(|rs| {
         rs.lock().ok().map(|rs| {
@@ -134,7 +135,7 @@ pub(crate) fn write_counts(
         json!({
             "rejected": rejected, "shield_ticks": counts.shield_ticks,
             "decisions_failed": counts.decisions_failed,
-            "received": received, "ticks": counts.ticks, "peak_rss_kb": usage::peak_rss_kb(),
+            "received": received, "unwatched": unwatched, "ticks": counts.ticks, "peak_rss_kb": usage::peak_rss_kb(),
             "declarations": counts.declarations, "peak_subscriptions": counts.peak_subscriptions,
             "decision_us": counts.decision_us,
             "decision_cpu_us": counts.decision_cpu_us,

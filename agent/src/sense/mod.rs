@@ -16,13 +16,34 @@
 //! 3. **Delivery** ([`Sensor::deliver`]): in lockstep a beacon stamped `k`
 //!    is due at tick `k + 1 + delay`; in realtime, `delay` ms after it was
 //!    heard. Only delivered beacons exist for the decision.
+//!
+//! Before the checks, a beacon must come from a watched cell and be stamped
+//! inside that cell's **window**: the stamps its subscriber is sure to hear,
+//! whatever the scheduling. That is what makes a lockstep run replay exactly
+//! when the machine is loaded (a 240-process grid once parted at tick 674).
+//! The guarantee comes from the order of one link: a subscriber declared at
+//! tick `k` before the agent's command of `k` reaches the router before
+//! that command does, so before the world can start tick `k + 1`, and so
+//! before anyone can send a beacon stamped `k + 1` ([`Sensor::watch`]). A
+//! beacon stamped `k` may have passed the router either side of it, so it
+//! is never taken. A cell the agent stops watching at tick `k` keeps its
+//! subscriber one tick more, takes the stamps up to `k` (all of them have
+//! arrived by the odometry of `k + 1`) and nothing later
+//! ([`Sensor::unwatch_after`]). Before its vehicle enters, an agent keeps
+//! what it hears aside, and at its first odometry takes only the stamps
+//! from its **entry floor** on, the tick from which the world held the
+//! clock until the agent was up ([`Sensor::enter`]). So nothing that could
+//! have been missed is ever used: not by the decision, nor by the fault
+//! model's burst state, nor by the continuity checks. (The order argument
+//! holds for one router. Across a mesh of routers a declaration travels
+//! apart from the data, and exact replay there is observed, not proven.)
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::Instant;
 
-use etiquette_common::keys::{cell_of, Keys};
+use etiquette_common::keys::{cell_of, Family, Keys};
 use etiquette_common::road::Route;
-use etiquette_common::run::{ClockMode, Manifest};
+use etiquette_common::run::{agent_ready_lead_s, ClockMode, Manifest};
 use etiquette_common::turns::STILL_M;
 use etiquette_common::wire::{self, Beacon, Message};
 use etiquette_common::{Params, VehicleId};
@@ -56,6 +77,18 @@ const RIVAL_CONFIRM: u32 = 3;
 
 /// Slack (m, m/s) on the physical checks: rounding, not driving.
 const SLACK: f64 = 0.05;
+
+/// A cell of the beacon grid, by its indices.
+pub type Cell = (i64, i64);
+
+/// The stamps a watched cell's beacons are taken from: `from` on (`None`:
+/// from the entry floor, for the cells watched before the vehicle
+/// entered) and up to `until`, if the cell is being dropped.
+#[derive(Clone, Copy, Debug)]
+struct Window {
+    from: Option<u64>,
+    until: Option<u64>,
+}
 
 /// One vehicle as the agent last knew it at a decision time.
 #[derive(Clone, Debug)]
@@ -101,6 +134,19 @@ pub struct Sensor {
     logged: BTreeSet<(String, String)>,
     /// The world's current tick, once the clock (or the odometry) told.
     now_k: Option<u64>,
+    /// The cells watched, and which of their stamps are taken.
+    windows: BTreeMap<Cell, Window>,
+    /// Once the vehicle entered: the earliest stamp taken from the cells
+    /// watched before it did ([`Sensor::enter`]).
+    entry_floor: Option<u64>,
+    /// Before the vehicle entered: the beacons heard, by stamp and sender,
+    /// with their keys; kept aside until the entry floor is known.
+    early: BTreeMap<(u64, String), Vec<(String, Beacon)>>,
+    /// The world's ready lead in ticks ([`agent_ready_lead_s`]).
+    lead_ticks: u64,
+    /// Beacons heard outside a watched cell's window (not faults and not
+    /// rejections: in flight when a subscription changed).
+    pub unwatched: u64,
 }
 
 impl Sensor {
@@ -127,7 +173,73 @@ impl Sensor {
             received: 0,
             logged: BTreeSet::new(),
             now_k: None,
+            windows: BTreeMap::new(),
+            entry_floor: None,
+            early: BTreeMap::new(),
+            lead_ticks: (agent_ready_lead_s(m) / m.scenario.params.tick_s + 1e-6).floor() as u64,
+            unwatched: 0,
         }
+    }
+
+    /// Takes the beacons heard in `cell` stamped after tick `k`: its
+    /// subscriber is declared at `k`, before the agent's command of `k`.
+    /// With `k` `None` (declared before the vehicle entered, before the
+    /// agent's liveliness token) from the entry floor on. A cell being
+    /// dropped that is watched again keeps what it took, skips `k` and
+    /// takes the stamps after it.
+    pub fn watch(&mut self, cell: Cell, k: Option<u64>) {
+        self.windows.insert(
+            cell,
+            Window {
+                from: k.map(|k| k + 1),
+                until: None,
+            },
+        );
+    }
+
+    /// Takes no beacon heard in `cell` stamped after tick `k`: the agent
+    /// stops watching it at `k`, and drops its subscriber a tick later.
+    pub fn unwatch_after(&mut self, cell: Cell, k: u64) {
+        if let Some(w) = self.windows.get_mut(&cell) {
+            w.until = Some(k);
+        }
+    }
+
+    /// Takes nothing more from `cell`: its subscriber is gone.
+    pub fn unwatch(&mut self, cell: Cell) {
+        self.windows.remove(&cell);
+    }
+
+    /// The vehicle entered the network at tick `k`, its first odometry.
+    /// The world held the clock until this agent was up no later than the
+    /// ready lead before `k` (a tick's rounding allowed, see
+    /// `agent_ready_lead_s`); from then on its first subscribers heard
+    /// every beacon, before then perhaps some. So of what it heard before,
+    /// it takes only the stamps from `k + 2 −` the lead on (the entry
+    /// floor), in the order of stamp and sender. Later calls do nothing.
+    pub fn enter(&mut self, k: u64, now: Instant) {
+        if self.entry_floor.is_some() {
+            return;
+        }
+        self.entry_floor = Some((k + 2).saturating_sub(self.lead_ticks));
+        self.now_k = Some(self.now_k.map_or(k, |n| n.max(k)));
+        for ((_, sender), heard) in std::mem::take(&mut self.early) {
+            for (key, b) in heard {
+                self.take(&key, &sender, b, now);
+            }
+        }
+    }
+
+    /// Whether a beacon heard on `key` stamped `k` is inside its cell's
+    /// window. (A key that is not a cell's is left to the checks.)
+    fn in_window(&self, key: &str, k: u64) -> bool {
+        let Some(Family::Cell(cx, cy, _)) = self.keys.family(key) else {
+            return true;
+        };
+        let floor = self.entry_floor.unwrap_or(u64::MAX);
+        self.windows
+            .get(&(cx, cy))
+            .is_some_and(|w| w.from.unwrap_or(floor) <= k && w.until.is_none_or(|until| k <= until))
     }
 
     /// The fault records not yet written out.
@@ -151,8 +263,40 @@ impl Sensor {
             Ok(_) => return self.reject("wrong_kind", &sender),
             Err(e) => return self.reject(e.cause(), &sender),
         };
-        if let Err(cause) = self.check(key, &sender, &b) {
-            return self.reject(cause, &sender);
+        if self.entry_floor.is_none() {
+            // the vehicle has not entered: kept aside, but never what is
+            // older than any entry floor can be (the world's tick is at
+            // most the entry's)
+            let keep_from = self
+                .now_k
+                .map_or(0, |n| (n + 2).saturating_sub(self.lead_ticks));
+            if b.k >= keep_from {
+                self.early
+                    .entry((b.k, sender))
+                    .or_default()
+                    .push((key.to_owned(), b));
+            }
+            if self
+                .early
+                .first_key_value()
+                .is_some_and(|((k, _), _)| *k < keep_from)
+            {
+                self.early = self.early.split_off(&(keep_from, String::new()));
+            }
+            return;
+        }
+        self.take(key, &sender, b, now);
+    }
+
+    /// A decoded beacon heard on `key` from `sender`, once the vehicle
+    /// entered: the window, the checks, the continuity, the faults.
+    fn take(&mut self, key: &str, sender: &str, b: Beacon, now: Instant) {
+        if !self.in_window(key, b.k) {
+            self.unwatched += 1;
+            return;
+        }
+        if let Err(cause) = self.check(key, sender, &b) {
+            return self.reject(cause, sender);
         }
         // Continuity. A sender's stream is anchored by two consecutive
         // beacons that agree; each later one must follow the anchor as a
@@ -172,7 +316,7 @@ impl Sensor {
                     };
                     if n < RIVAL_CONFIRM {
                         self.rivals.insert(b.id.clone(), (here, n));
-                        return self.reject(cause, &sender);
+                        return self.reject(cause, sender);
                     }
                     tracing::warn!(id = %self.me, sender, "re-anchored a beacon stream");
                     self.rivals.remove(&b.id);
@@ -370,112 +514,4 @@ impl Sensor {
 }
 
 #[cfg(test)]
-mod tests {
-    use etiquette_common::consensus::Policy;
-    use etiquette_common::run::{BusSecurity, RunRoad};
-    use etiquette_common::scenario::Scenario;
-
-    use super::*;
-
-    // small cells, so that two places of the short smoke arms fall in different ones
-    const CELL_M: f64 = 5.0;
-
-    /// A sensor for the first vehicle of the smoke scenario, and the road.
-    fn sensor() -> (Sensor, Manifest, RunRoad) {
-        let scenario = Scenario::parse_toml(
-            include_str!("../../scenarios/cross-smoke.toml"),
-            "cross-smoke.toml",
-        )
-        .expect("the smoke scenario parses");
-        let road = RunRoad::new(&scenario).expect("its road builds");
-        let m = Manifest {
-            demand: scenario.draw_demand(1),
-            scenario,
-            seed: 1,
-            policy: Policy::LeastAction,
-            mode: ClockMode::Lockstep,
-            prefix: "sense-test".into(),
-            version: "test".into(),
-            bus: BusSecurity::Secured,
-        };
-        let me = m.demand[0].id.clone();
-        (Sensor::new(me, &m, road.routes.clone()), m, road)
-    }
-
-    /// Hands `sensor` a beacon of arrival `i` at rest `s` m along its route,
-    /// stamped `k`, on the key of its cell; returns that cell.
-    fn hear(
-        sensor: &mut Sensor,
-        m: &Manifest,
-        road: &RunRoad,
-        i: usize,
-        s: f64,
-        k: u64,
-    ) -> (i64, i64) {
-        let a = &m.demand[i];
-        let pose = road.routes[a.route_index].path.pose_at(s);
-        let b = Beacon {
-            id: a.id.clone(),
-            k,
-            route: a.route_index as u32,
-            s,
-            v: 0.0,
-            a: 0.0,
-            x: pose.position.x,
-            y: pose.position.y,
-            heading: 0.0,
-            length: m.scenario.params.length_m,
-            entered_at: 0.0,
-            hazard: false,
-        };
-        let cell = cell_of(b.x, b.y, CELL_M);
-        let key = Keys::new(&m.prefix).beacon(cell.0, cell.1, &b.id);
-        sensor.receive(&key, &wire::encode(&Message::Beacon(b)), Instant::now());
-        cell
-    }
-
-    fn known_ids(sensor: &Sensor, k: u64) -> Vec<VehicleId> {
-        sensor.known(k).into_iter().map(|kn| kn.beacon.id).collect()
-    }
-
-    #[test]
-    fn a_vehicle_last_heard_in_a_cell_no_longer_watched_is_forgotten() {
-        let (mut sensor, m, road) = sensor();
-        let (near, far) = (m.demand[1].id.clone(), m.demand[2].id.clone());
-        // the near one at its route's start, the far one near its end
-        let far_s = road.routes[m.demand[2].route_index].path.length() - 8.0;
-        let mut cells = (BTreeSet::new(), BTreeSet::new());
-        for k in 1..=3 {
-            cells.0.insert(hear(&mut sensor, &m, &road, 1, 1.0, k));
-            cells.1.insert(hear(&mut sensor, &m, &road, 2, far_s, k));
-            sensor.deliver(k, Instant::now());
-        }
-        assert!(
-            cells.0.is_disjoint(&cells.1),
-            "the two rest in different cells: {cells:?}, {far_s}"
-        );
-        assert_eq!(
-            known_ids(&sensor, 4),
-            vec![near.clone(), far.clone()],
-            "rejected: {:?}",
-            sensor.rejected
-        );
-
-        // watching every cell either was heard in forgets no one
-        let all: BTreeSet<_> = cells.0.union(&cells.1).copied().collect();
-        sensor.forget_outside(&all, CELL_M);
-        assert_eq!(known_ids(&sensor, 4), vec![near.clone(), far.clone()]);
-
-        // dropping the far one's cell forgets it, and only it
-        sensor.forget_outside(&cells.0, CELL_M);
-        assert_eq!(known_ids(&sensor, 4), vec![near.clone()]);
-
-        // heard again there, it is known again
-        for k in 4..=5 {
-            hear(&mut sensor, &m, &road, 2, far_s, k);
-            hear(&mut sensor, &m, &road, 1, 1.0, k);
-            sensor.deliver(k, Instant::now());
-        }
-        assert_eq!(known_ids(&sensor, 6), vec![near, far]);
-    }
-}
+mod tests;
