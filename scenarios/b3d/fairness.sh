@@ -10,7 +10,8 @@
 #       OUT: sweep directories (default runs/fairness); SEEDS: A..B (1..5)
 #
 # Needs a release build (cargo build --release) and jq; JOBS runs at once
-# (default 2). 20 runs a scenario: about 80 minutes on the 2-core machine.
+# (default 2); SCENARIOS (names, space-separated, such as "jnc02 jnc06")
+# runs only those. 20 runs a scenario: about 80 minutes on the 2-core machine.
 set -uo pipefail
 cd "$(dirname "$0")/../.."
 bin=${ETIQUETTE:-target/release/etiquette}
@@ -38,6 +39,9 @@ echo "| scenario | policy | impatience (per s) | outcomes | violations | complet
 echo "| --- | --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
 for f in scenarios/cross-paper.toml scenarios/b3d/*.toml; do
   n=$(basename "$f" .toml)
+  if [[ -n ${SCENARIOS:-} && " $SCENARIOS " != *" $n "* ]]; then
+    continue
+  fi
   mkdir -p "$out/$n"
   "$bin" sweep "$f" --policy least-action,fcfs --seeds "$seeds" --jobs "$jobs" \
     --out "$out/$n/i0" >"$out/$n/i0.log" 2>&1

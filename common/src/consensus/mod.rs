@@ -87,6 +87,22 @@ impl Policy {
     }
 }
 
+/// A vehicle ahead of another on that one's path ([`Observed::ahead`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Ahead {
+    /// Its front as a route distance (m) on the other's route.
+    pub front_m: f64,
+    /// When it entered the network (s).
+    pub entered_at: f64,
+    /// Its route.
+    pub route: usize,
+    /// It stands: slower than [`STANDING_MPS`].
+    pub standing: bool,
+}
+
+/// Below this speed (m/s) a vehicle stands, for [`Ahead::standing`].
+pub const STANDING_MPS: f64 = 0.05;
+
 /// A vehicle as observed in a snapshot.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Observed {
@@ -100,11 +116,12 @@ pub struct Observed {
     pub v: f64,
     /// When it entered the network (s), as its beacons say.
     pub entered_at: f64,
-    /// Every other vehicle ahead of it on its path: that one's front as a
-    /// route distance (m) on this one's route, and when it entered (s)
-    /// ([`set_ahead`]). The max-wait rule does not serve it before those
-    /// queued ahead of it before its line. Empty: nobody ahead.
-    pub ahead: Vec<(f64, f64)>,
+    /// Other vehicles ahead of it on its path ([`set_ahead`]): every one
+    /// once someone has waited `max_wait_s`, else only those standing.
+    /// The max-wait rule does not serve it before those queued ahead of it
+    /// before its line, and no zone orders it while one stands there that
+    /// the zone does not order. Empty: nobody ahead.
+    pub ahead: Vec<Ahead>,
     /// Its hazard lights are on: it is disabled.
     pub hazard: bool,
     /// The slack ξ the deciding agent gives it: its own ξ for itself, the
@@ -362,7 +379,20 @@ pub fn decide_at(
             // for good. Only a committed one, which can no longer stop
             // before its line, is ordered here before it has merged.
             let merged = file.1.is_none() || is_committed(m.line - o.s, o.v.max(0.0), params);
-            (!stuck && merged && inside && m.at - o.s <= horizon_m).then(|| {
+            // Queued behind a vehicle that stands before this one's line
+            // and that this point does not order (it leaves the path
+            // before the point, bound at a zone of its own), it cannot take
+            // a turn here before that one moves: left out, as behind a
+            // disabled vehicle. Ordered here, it came first where the head
+            // of another road then waited for it, while the one it stood
+            // behind waited at its own zone for a vehicle queued behind
+            // that head: four roads' worth of a cycle at `b3d/jnc02`
+            // (seed 4, impatience 0.02), standing for good.
+            let held = o
+                .ahead
+                .iter()
+                .any(|a| a.standing && a.front_m < m.line && point.member(a.route).is_none());
+            (!stuck && !held && merged && inside && m.at - o.s <= horizon_m).then(|| {
                 (
                     Candidate {
                         id: o.id.clone(),

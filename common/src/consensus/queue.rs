@@ -9,35 +9,39 @@
 //! vehicle at a zone of their own: a cycle of eight vehicles across two
 //! junctions of `load/grid-4x4`, standing for good.
 
-use super::Observed;
+use super::{Ahead, Observed, STANDING_MPS};
 use crate::run::RunRoad;
 use crate::Params;
 
 /// Sets every vehicle's [`Observed::ahead`] for decisions at time `t`
-/// (s): each other vehicle ahead of it on its path
-/// ([`RunRoad::gap_ahead`]), as the route distance of that one's front on
-/// this one's route and when it entered the network. Every agent computes
-/// it from the same beacons and the same road, so alike. Only the
-/// max-wait rule reads it, and nobody is overdue before its own entry is
-/// `max_wait_s` old, so until someone's is, it stays empty and costs no
-/// search of the road.
+/// (s): other vehicles ahead of it on its path ([`RunRoad::gap_ahead`]),
+/// each with its front as a route distance on this one's route, when it
+/// entered the network, its route and whether it stands. Every agent
+/// computes it from the same beacons and the same road, so alike.
+///
+/// The max-wait rule reads every one, and nobody is overdue before its own
+/// entry is `max_wait_s` old; until someone's is, only the standing ones
+/// are searched for (what [`super::decide_at`] leaves a vehicle out of a
+/// zone's order for), which in moving traffic is few.
 pub fn set_ahead(observed: &mut [Observed], road: &RunRoad, t: f64, params: &Params) {
-    if observed
+    let all = observed
         .iter()
-        .all(|o| t - o.entered_at < params.max_wait_s)
-    {
-        return;
-    }
+        .any(|o| t - o.entered_at >= params.max_wait_s);
     let length_m = params.length_m;
-    let ahead: Vec<Vec<(f64, f64)>> = observed
+    let ahead: Vec<Vec<Ahead>> = observed
         .iter()
         .map(|o| {
             observed
                 .iter()
-                .filter(|q| q.id != o.id)
+                .filter(|q| q.id != o.id && (all || q.v < STANDING_MPS))
                 .filter_map(|q| {
                     let gap = road.gap_ahead(o.route, o.s, q.route, q.s, length_m)?;
-                    Some((o.s + gap + length_m, q.entered_at))
+                    Some(Ahead {
+                        front_m: o.s + gap + length_m,
+                        entered_at: q.entered_at,
+                        route: q.route,
+                        standing: q.v < STANDING_MPS,
+                    })
                 })
                 .collect()
         })
@@ -54,7 +58,7 @@ pub fn set_ahead(observed: &mut [Observed], road: &RunRoad, t: f64, params: &Par
 pub(super) fn served_after(o: &Observed, line: f64) -> f64 {
     o.ahead
         .iter()
-        .filter(|&&(front, _)| front < line)
-        .map(|&(_, entered)| entered)
+        .filter(|a| a.front_m < line)
+        .map(|a| a.entered_at)
         .fold(o.entered_at, f64::max)
 }

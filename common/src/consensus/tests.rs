@@ -159,7 +159,13 @@ fn the_max_wait_rule_serves_no_one_before_the_queue_ahead_of_it() {
     )
     .expect("a decision");
     assert_eq!(d.order[0].as_str(), "a", "by entry alone: {d:?}");
-    a.ahead = vec![(line(0) - 3.0, 50.0)];
+    let moving_ahead = |front_m: f64| Ahead {
+        front_m,
+        entered_at: 50.0,
+        route: 0,
+        standing: false,
+    };
+    a.ahead = vec![moving_ahead(line(0) - 3.0)];
     let queued = vec![a.clone(), b];
     for me in ["a", "b"] {
         let d = decide(
@@ -176,8 +182,53 @@ fn the_max_wait_rule_serves_no_one_before_the_queue_ahead_of_it() {
         assert_eq!(d.overdue, 2, "{me}: {d:?}");
     }
     // one ahead that has crossed the line already holds nobody back
-    a.ahead = vec![(line(0) + 1.0, 50.0)];
+    a.ahead = vec![moving_ahead(line(0) + 1.0)];
     assert_eq!(queue::served_after(&a, line(0)), 0.0);
+}
+
+#[test]
+fn no_zone_orders_a_car_behind_one_that_stands_and_leaves_its_path_before_it() {
+    let p = Params::default();
+    let line = |route: usize| point().member(route).expect("a member").line;
+    // "a" rests 10 m before its line, "b" arrives on the other road
+    let a = obs("a", 0, line(0) - 10.0, 0.0);
+    let b = obs("b", 1, line(1) - 20.0, 4.0);
+    let order = |a: &Observed, me: &str| {
+        decide(
+            &me.into(),
+            10.0,
+            &[a.clone(), b.clone()],
+            &point(),
+            60.0,
+            &p,
+            Policy::LeastAction,
+        )
+        .map(|d| d.order)
+    };
+    let both = order(&a, "b").expect("a decision");
+    assert_eq!(both.len(), 2, "alone, a is ordered: {both:?}");
+    // ahead of "a", 3 m before its line, a vehicle of route 2 (which does
+    // not pass this point) stands
+    let ahead = |standing: bool, front_m: f64, route: usize| Ahead {
+        front_m,
+        entered_at: 0.0,
+        route,
+        standing,
+    };
+    let mut held = a.clone();
+    held.ahead = vec![ahead(true, line(0) - 3.0, 2)];
+    assert_eq!(order(&held, "b"), Some(vec!["b".into()]), "b goes alone");
+    assert_eq!(order(&held, "a"), None, "a has no turn here");
+    // but not if that one moves, is past a's line, or is ordered here too
+    for other in [
+        ahead(false, line(0) - 3.0, 2),
+        ahead(true, line(0) + 1.0, 2),
+        ahead(true, line(0) - 3.0, 0),
+    ] {
+        let mut a = a.clone();
+        a.ahead = vec![other];
+        assert_eq!(order(&a, "b").map(|o| o.len()), Some(2), "{other:?}");
+    }
 }
 
 #[test]
