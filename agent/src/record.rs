@@ -102,7 +102,8 @@ pub(crate) struct Counts {
     pub sent: Sent,
 }
 
-/// Writes the counts file at `path`: `counts`, the process's peak memory,
+/// Writes the counts file at `path`: `counts`, the process's peak memory
+/// and its memory at the end split into its own and the shared,
 /// what `sensor` received, rejected and heard outside its cells' windows
 /// (in flight while a subscription changed), and under `--policy announce` or
 /// `--policy reservation` the same of the announcements or reservations.
@@ -113,6 +114,7 @@ pub(crate) fn write_counts(
     announced: Option<&Mutex<Announcements>>,
     reserver: Option<&Mutex<Reserver>>,
 ) -> io::Result<()> {
+    let memory = usage::memory_now();
     let (rejected, received, unwatched) = sensor
         .lock()
         .map(|sn| (sn.rejected.clone(), sn.received, sn.unwatched))
@@ -136,6 +138,7 @@ pub(crate) fn write_counts(
             "rejected": rejected, "shield_ticks": counts.shield_ticks,
             "decisions_failed": counts.decisions_failed,
             "received": received, "unwatched": unwatched, "ticks": counts.ticks, "peak_rss_kb": usage::peak_rss_kb(),
+            "rss_anon_kb": memory.rss_anon_kb, "rss_file_kb": memory.rss_file_kb, "pss_kb": memory.pss_kb,
             "declarations": counts.declarations, "peak_subscriptions": counts.peak_subscriptions,
             "decision_us": counts.decision_us,
             "decision_cpu_us": counts.decision_cpu_us,

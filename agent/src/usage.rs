@@ -31,9 +31,53 @@ pub fn peak_rss_kb() -> Option<u64> {
         .and_then(|v| v.parse().ok())
 }
 
+/// This process's memory now (kB), split as the kernel counts it:
+/// resident anonymous pages (its own heap and stacks), resident file pages
+/// (mostly the binary's code, which every process of a run maps from the
+/// same file and the machine holds once), and the proportional set size
+/// (each shared page divided among the processes that map it). `None`
+/// where `/proc` does not say.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Memory {
+    pub rss_anon_kb: Option<u64>,
+    pub rss_file_kb: Option<u64>,
+    pub pss_kb: Option<u64>,
+}
+
+/// [`Memory`] of this process now.
+pub fn memory_now() -> Memory {
+    let field = |text: &str, name: &str| {
+        text.lines()
+            .find_map(|l| l.strip_prefix(name))
+            .and_then(|v| v.split_whitespace().next())
+            .and_then(|v| v.parse().ok())
+    };
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    let rollup = std::fs::read_to_string("/proc/self/smaps_rollup").unwrap_or_default();
+    Memory {
+        rss_anon_kb: field(&status, "RssAnon:"),
+        rss_file_kb: field(&status, "RssFile:"),
+        pss_kb: field(&rollup, "Pss:"),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_memory_splits_into_parts_no_larger_than_the_peak() {
+        let m = memory_now();
+        let peak = peak_rss_kb().expect("VmHWM is readable here");
+        let (anon, file, pss) = (
+            m.rss_anon_kb.unwrap(),
+            m.rss_file_kb.unwrap(),
+            m.pss_kb.unwrap(),
+        );
+        assert!(anon > 0 && file > 0, "{m:?}");
+        assert!(anon + file <= peak, "{m:?} against a peak of {peak} kB");
+        assert!(pss <= anon + file + 4, "{m:?}");
+    }
 
     #[test]
     fn the_thread_clock_counts_work_and_not_sleep() {

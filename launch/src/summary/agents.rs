@@ -63,6 +63,11 @@ pub struct AgentCounts {
     pub agent_ticks: u64,
     /// Each agent's peak resident memory (kB).
     pub peak_rss_kb: Vec<u64>,
+    /// Each agent's resident anonymous memory at its end (kB): its own.
+    pub rss_anon_kb: Vec<u64>,
+    /// Each agent's proportional set size at its end (kB): its own plus
+    /// its share of the pages all the run's processes map (the binary).
+    pub pss_kb: Vec<u64>,
     /// Beacon subscriber declarations, over all agents.
     pub declarations: u64,
     /// Each agent's most cells watched at once.
@@ -140,6 +145,8 @@ pub fn merge_agent_records(run_dir: &Path) -> Result<AgentCounts, String> {
             out.received += n("received").unwrap_or(0);
             out.agent_ticks += n("ticks").unwrap_or(0);
             out.peak_rss_kb.extend(n("peak_rss_kb"));
+            out.rss_anon_kb.extend(n("rss_anon_kb"));
+            out.pss_kb.extend(n("pss_kb"));
             out.declarations += n("declarations").unwrap_or(0);
             out.peak_subscriptions.extend(n("peak_subscriptions"));
             let times = |key: &str, into: &mut Vec<u32>| {

@@ -438,15 +438,19 @@ pub fn summarize(
     {
         extra.insert("world_tick_ms".into(), phases.clone());
     }
-    if let Some((median, max)) = median_and_max(&counts.peak_rss_kb) {
-        extra.insert(
-            "agent_peak_rss_mb_max".into(),
-            ((max as f64 / 1024.0 * 10.0).round() / 10.0).into(),
-        );
-        extra.insert(
-            "agent_peak_rss_mb_median".into(),
-            ((median as f64 / 1024.0 * 10.0).round() / 10.0).into(),
-        );
+    // agent memory (MB): the peak resident set, which counts the binary's
+    // code each process maps from the one file; and at the end its own
+    // (anonymous) part and its proportional share of the shared pages
+    for (name, kb) in [
+        ("agent_peak_rss_mb", &counts.peak_rss_kb),
+        ("agent_rss_anon_mb", &counts.rss_anon_kb),
+        ("agent_pss_mb", &counts.pss_kb),
+    ] {
+        if let Some((median, max)) = median_and_max(kb) {
+            let mb = |kb: u64| (kb as f64 / 1024.0 * 10.0).round() / 10.0;
+            extra.insert(format!("{name}_max"), mb(max).into());
+            extra.insert(format!("{name}_median"), mb(median).into());
+        }
     }
     // what the agents listened to: cells watched at once (each agent's
     // peak), and declarations per agent per simulated second
