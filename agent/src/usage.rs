@@ -74,9 +74,15 @@ mod tests {
             m.rss_file_kb.unwrap(),
             m.pss_kb.unwrap(),
         );
-        assert!(anon > 0 && file > 0, "{m:?}");
-        assert!(anon + file <= peak, "{m:?} against a peak of {peak} kB");
-        assert!(pss <= anon + file + 4, "{m:?}");
+        // (the kernel keeps these counters per thread and adds them up
+        // lazily, so they agree only to within some pages: 1 MB allowed)
+        const SLACK_KB: u64 = 1024;
+        assert!(anon > 0 && file > 0 && pss > 0, "{m:?}");
+        assert!(
+            anon + file <= peak + SLACK_KB,
+            "{m:?} against a peak of {peak} kB"
+        );
+        assert!(pss <= anon + file + SLACK_KB, "{m:?}");
     }
 
     #[test]
