@@ -94,23 +94,25 @@ impl Watched {
                     sn.unwatch(cell);
                 }
             }
-            for &cell in self.subs.keys().filter(|c| !wanted.contains(c)) {
+            // no longer wanted: dropped after this tick (before the vehicle
+            // entered there is no tick to wait for: dropped now)
+            let unwanted: Vec<Cell> = self
+                .subs
+                .keys()
+                .filter(|c| !wanted.contains(c))
+                .copied()
+                .collect();
+            for cell in unwanted {
                 match k {
                     Some(k) => {
                         sn.unwatch_after(cell, k);
                         self.dropping.insert(cell);
                     }
-                    None => sn.unwatch(cell),
+                    None => {
+                        gone.extend(self.subs.remove(&cell));
+                        sn.unwatch(cell);
+                    }
                 }
-            }
-            if k.is_none() {
-                let unwanted: Vec<Cell> = self
-                    .subs
-                    .keys()
-                    .filter(|c| !wanted.contains(c))
-                    .copied()
-                    .collect();
-                gone.extend(unwanted.iter().filter_map(|c| self.subs.remove(c)));
             }
             sn.forget_outside(wanted, cell_m);
             let new: Vec<Cell> = wanted

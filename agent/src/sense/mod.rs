@@ -230,10 +230,11 @@ impl Sensor {
         }
     }
 
-    /// Whether a beacon heard on `key` stamped `k` is inside its cell's
-    /// window. (A key that is not a cell's is left to the checks.)
-    fn in_window(&self, key: &str, k: u64) -> bool {
-        let Some(Family::Cell(cx, cy, _)) = self.keys.family(key) else {
+    /// Whether a beacon stamped `k`, heard on a key of `family`, is inside
+    /// its cell's window. (A key that is not a cell's is left to the
+    /// checks.)
+    fn in_window(&self, family: Option<&Family>, k: u64) -> bool {
+        let Some(&Family::Cell(cx, cy, _)) = family else {
             return true;
         };
         let floor = self.entry_floor.unwrap_or(u64::MAX);
@@ -291,11 +292,12 @@ impl Sensor {
     /// A decoded beacon heard on `key` from `sender`, once the vehicle
     /// entered: the window, the checks, the continuity, the faults.
     fn take(&mut self, key: &str, sender: &str, b: Beacon, now: Instant) {
-        if !self.in_window(key, b.k) {
+        let family = self.keys.family(key);
+        if !self.in_window(family.as_ref(), b.k) {
             self.unwatched += 1;
             return;
         }
-        if let Err(cause) = self.check(key, sender, &b) {
+        if let Err(cause) = self.check(family.is_some(), sender, &b) {
             return self.reject(cause, sender);
         }
         // Continuity. A sender's stream is anchored by two consecutive
@@ -362,9 +364,10 @@ impl Sensor {
     }
 
     /// The physical and identity checks; the cause of the first failure.
-    fn check(&self, key: &str, sender: &str, b: &Beacon) -> Result<(), &'static str> {
+    /// (`run_key`: whether it was heard on a key of this run.)
+    fn check(&self, run_key: bool, sender: &str, b: &Beacon) -> Result<(), &'static str> {
         let p = &self.params;
-        if self.keys.family(key).is_none() || sender != b.id.as_str() {
+        if !run_key || sender != b.id.as_str() {
             return Err("forged_id");
         }
         let route = *self.demand.get(&b.id).ok_or("unknown_vehicle")?;

@@ -127,8 +127,8 @@ fn a_vehicle_last_heard_in_a_cell_no_longer_watched_is_forgotten() {
     assert_eq!(known_ids(&sensor, 6), vec![near, far]);
 }
 
-/// The stamps of arrival 1's beacons at rest at its route's start that
-/// `sensor` knows by tick `k`.
+/// The stamp of arrival 1's freshest beacon that `sensor` knows for a
+/// decision at tick `k`.
 fn stamps_known(sensor: &Sensor, m: &Manifest, k: u64) -> Option<u64> {
     sensor
         .known(k)
