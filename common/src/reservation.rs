@@ -331,6 +331,7 @@ mod tests {
                 entry,
                 exit,
                 line: entry,
+                clear: exit,
             },
             chained: false,
         }

@@ -180,6 +180,9 @@ pub struct Member {
     /// and its front before the other) form a chain, and a vehicle that may
     /// not enter one of them must wait before the first.
     pub line: f64,
+    /// Route distance (m) the rear must pass to have left every zone of
+    /// that chain: a vehicle past the line stops next only beyond it.
+    pub clear: f64,
 }
 
 /// A merge upstream of a [`ConflictPoint`] on one of its routes: until a
@@ -235,6 +238,7 @@ impl ConflictPoint {
                 entry: at[k] - z,
                 exit: at[k] + z,
                 line: at[k] - z,
+                clear: at[k] + z,
             })
             .collect();
         Self {
@@ -392,19 +396,37 @@ pub fn decide_at(
                 .ahead
                 .iter()
                 .any(|a| a.standing && a.front_m < m.line && point.member(a.route).is_none());
-            (!stuck && !held && merged && inside && m.at - o.s <= horizon_m).then(|| {
-                (
-                    Candidate {
-                        id: o.id.clone(),
-                        lane: files.binary_search(&file).unwrap_or(0),
-                        distance_m: to_entry + half,
-                        speed_mps: o.v.clamp(0.0, params.v_max_mps),
-                        xi: o.xi,
-                    },
-                    m.entry - m.line,
-                    o.s >= m.line,
-                )
-            })
+            // No room beyond: a vehicle stands ahead on its path, wholly
+            // past its line, short of where it could wait with its rear
+            // clear of the chain (a length and the minimum gap behind that
+            // one). Gone in, it could not get out, and would hold the zone
+            // for the others; so until that one moves, a vehicle that can
+            // still stop has no turn here, as behind a disabled vehicle.
+            // Without this the 4 × 4 grid at 9 600 veh/h locked up: from
+            // 241 s on, 41 vehicles stood inside 42 zones, 227 of the 234
+            // in the network at rest.
+            let no_room = !is_committed(m.line - o.s, o.v.max(0.0), params)
+                && o.ahead.iter().any(|a| {
+                    let rear = a.front_m - params.length_m;
+                    a.standing
+                        && rear >= m.line
+                        && rear < m.clear + params.length_m + params.gap_min_m
+                });
+            (!stuck && !held && !no_room && merged && inside && m.at - o.s <= horizon_m).then(
+                || {
+                    (
+                        Candidate {
+                            id: o.id.clone(),
+                            lane: files.binary_search(&file).unwrap_or(0),
+                            distance_m: to_entry + half,
+                            speed_mps: o.v.clamp(0.0, params.v_max_mps),
+                            xi: o.xi,
+                        },
+                        m.entry - m.line,
+                        o.s >= m.line,
+                    )
+                },
+            )
         })
         .collect();
     cands.sort_by(|(a, ..), (b, ..)| {

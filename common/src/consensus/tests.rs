@@ -186,25 +186,27 @@ fn the_max_wait_rule_serves_no_one_before_the_queue_ahead_of_it() {
     assert_eq!(queue::served_after(&a, line(0)), 0.0);
 }
 
+/// `me`'s order at [`point`] from `snapshot`, at 10 s, least action.
+fn order_of(snapshot: &[Observed], me: &str) -> Option<Vec<VehicleId>> {
+    decide(
+        &me.into(),
+        10.0,
+        snapshot,
+        &point(),
+        60.0,
+        &Params::default(),
+        Policy::LeastAction,
+    )
+    .map(|d| d.order)
+}
+
 #[test]
 fn no_zone_orders_a_car_behind_one_that_stands_and_leaves_its_path_before_it() {
-    let p = Params::default();
     let line = |route: usize| point().member(route).expect("a member").line;
     // "a" rests 10 m before its line, "b" arrives on the other road
     let a = obs("a", 0, line(0) - 10.0, 0.0);
     let b = obs("b", 1, line(1) - 20.0, 4.0);
-    let order = |a: &Observed, me: &str| {
-        decide(
-            &me.into(),
-            10.0,
-            &[a.clone(), b.clone()],
-            &point(),
-            60.0,
-            &p,
-            Policy::LeastAction,
-        )
-        .map(|d| d.order)
-    };
+    let order = |a: &Observed, me: &str| order_of(&[a.clone(), b.clone()], me);
     let both = order(&a, "b").expect("a decision");
     assert_eq!(both.len(), 2, "alone, a is ordered: {both:?}");
     // ahead of "a", 3 m before its line, a vehicle of route 2 (which does
@@ -367,4 +369,52 @@ proptest::proptest! {
             Ok(())
         })?;
     }
+}
+
+#[test]
+fn no_zone_orders_a_car_that_could_not_get_out_beyond_it() {
+    let p = Params::default();
+    let m0 = *point().member(0).expect("a member");
+    // "a" rests 5 m before its line, "b" arrives on the other road
+    let a = obs("a", 0, m0.line - 5.0, 0.0);
+    let b = obs(
+        "b",
+        1,
+        point().member(1).expect("a member").line - 20.0,
+        4.0,
+    );
+    let order = |a: &Observed, me: &str| order_of(&[a.clone(), b.clone()], me);
+    assert_eq!(
+        order(&a, "b").map(|o| o.len()),
+        Some(2),
+        "alone, a is ordered"
+    );
+    // ahead of "a" on its route, a vehicle stands with its rear where "a"
+    // would fit beyond the zone only in part
+    let past = |rear: f64, standing: bool| Ahead {
+        front_m: rear + p.length_m,
+        entered_at: 0.0,
+        route: 0,
+        standing,
+    };
+    let room = m0.clear + p.length_m + p.gap_min_m;
+    let mut boxed = a.clone();
+    boxed.ahead = vec![past(room - 0.5, true)];
+    assert_eq!(order(&boxed, "b"), Some(vec!["b".into()]), "b goes alone");
+    assert_eq!(order(&boxed, "a"), None, "a has no turn here");
+    // but it has one if that vehicle moves, leaves room, or is not yet
+    // wholly past a's line
+    for other in [
+        past(room - 0.5, false),
+        past(room + 0.1, true),
+        past(m0.line - 0.5, true),
+    ] {
+        let mut a = a.clone();
+        a.ahead = vec![other];
+        assert_eq!(order(&a, "b").map(|o| o.len()), Some(2), "{other:?}");
+    }
+    // and a car that can no longer stop before its line is ordered as it is
+    let mut late = obs("a", 0, m0.line - 1.0, 6.0);
+    late.ahead = vec![past(room - 0.5, true)];
+    assert_eq!(order(&late, "b").map(|o| o.len()), Some(2), "committed");
 }

@@ -313,6 +313,7 @@ impl RunRoad {
                         entry: at - before,
                         exit: at + after,
                         line: at - before,
+                        clear: at + after,
                     }
                 })
                 .collect();
@@ -350,18 +351,24 @@ impl RunRoad {
             });
             let mut chain_exit = f64::NEG_INFINITY;
             let mut line = f64::NEG_INFINITY;
-            for (i, z) in list.iter_mut().enumerate() {
-                let m = z.member;
+            // (the index of each chain's first zone, for its clearing)
+            let mut first = 0;
+            for i in 0..list.len() {
+                let m = list[i].member;
                 let room = (m.entry - shield::STOP_MARGIN_M) - (chain_exit + p.length_m);
                 let chained = i > 0 && room < PARK_ROOM_M;
                 if !chained {
                     line = m.entry;
                     chain_exit = m.exit;
+                    first = i;
                 } else {
                     chain_exit = chain_exit.max(m.exit);
                 }
-                z.chained = chained;
-                z.member.line = line;
+                list[i].chained = chained;
+                list[i].member.line = line;
+                for z in &mut list[first..=i] {
+                    z.member.clear = chain_exit;
+                }
             }
             for (i, z) in list.iter().enumerate() {
                 let joins: Vec<Join> = list[..i]
