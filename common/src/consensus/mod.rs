@@ -402,9 +402,11 @@ pub fn decide_at(
             // one). Gone in, it could not get out, and would hold the zone
             // for the others; so until that one moves, a vehicle that can
             // still stop has no turn here, as behind a disabled vehicle.
-            // Without this the 4 × 4 grid at 9 600 veh/h locked up: from
+            // Without it the 4 × 4 grid at 9 600 veh/h locked up: from
             // 241 s on, 41 vehicles stood inside 42 zones, 227 of the 234
-            // in the network at rest.
+            // in the network at rest. With it, a heavier `grid-small` jams
+            // but keeps moving (it acts only once the vehicle ahead stands,
+            // so one can still go in behind one that stops later).
             let no_room = !is_committed(m.line - o.s, o.v.max(0.0), params)
                 && o.ahead.iter().any(|a| {
                     let rear = a.front_m - params.length_m;

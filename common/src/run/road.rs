@@ -351,23 +351,27 @@ impl RunRoad {
             });
             let mut chain_exit = f64::NEG_INFINITY;
             let mut line = f64::NEG_INFINITY;
-            // (the index of each chain's first zone, for its clearing)
-            let mut first = 0;
-            for i in 0..list.len() {
-                let m = list[i].member;
+            for (i, z) in list.iter_mut().enumerate() {
+                let m = z.member;
                 let room = (m.entry - shield::STOP_MARGIN_M) - (chain_exit + p.length_m);
                 let chained = i > 0 && room < PARK_ROOM_M;
                 if !chained {
                     line = m.entry;
                     chain_exit = m.exit;
-                    first = i;
                 } else {
                     chain_exit = chain_exit.max(m.exit);
                 }
-                list[i].chained = chained;
-                list[i].member.line = line;
-                for z in &mut list[first..=i] {
-                    z.member.clear = chain_exit;
+                z.chained = chained;
+                z.member.line = line;
+            }
+            // every zone of a chain is cleared where its last exit is:
+            // backwards, up to each chain's first zone
+            let mut clear = f64::NEG_INFINITY;
+            for z in list.iter_mut().rev() {
+                clear = clear.max(z.member.exit);
+                z.member.clear = clear;
+                if !z.chained {
+                    clear = f64::NEG_INFINITY;
                 }
             }
             for (i, z) in list.iter().enumerate() {

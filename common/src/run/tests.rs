@@ -75,3 +75,43 @@ fn the_routes_of_one_entry_lane_keep_one_file_past_their_lines() {
         }
     }
 }
+
+#[test]
+fn every_zone_of_a_chain_is_cleared_at_the_chains_last_exit() {
+    let mut chains_seen = 0;
+    for (text, name) in [
+        (
+            include_str!("../../../scenarios/grid-small.toml"),
+            "grid-small",
+        ),
+        (include_str!("../../../scenarios/b3d/jnc02.toml"), "jnc02"),
+    ] {
+        let scenario = Scenario::parse_toml(text, name).expect("scenario");
+        let road = RunRoad::new(&scenario).expect("road");
+        for r in 0..road.routes.len() {
+            let zones = road.zones_on(r);
+            // split the route's zones into chains: each starts at an
+            // unchained zone
+            let mut start = 0;
+            for end in 1..=zones.len() {
+                if end < zones.len() && zones[end].chained {
+                    continue;
+                }
+                let chain = &zones[start..end];
+                chains_seen += usize::from(chain.len() > 1);
+                let last = chain
+                    .iter()
+                    .map(|z| z.member.exit)
+                    .fold(f64::NEG_INFINITY, f64::max);
+                for z in chain {
+                    assert_eq!(z.member.clear, last, "{name} route {r} zone {}", z.zone);
+                    // and the conflict point the consensus reads agrees
+                    let at_point = road.points[z.zone].member(r).expect("a member");
+                    assert_eq!(at_point.clear, last, "{name} route {r} zone {}", z.zone);
+                }
+                start = end;
+            }
+        }
+    }
+    assert!(chains_seen > 0, "no chain of two or more zones was checked");
+}
