@@ -7,7 +7,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use etiquette_common::keys::Keys;
+use etiquette_common::keys::{block_of, Keys};
 use etiquette_common::run::RouteZone;
 use etiquette_common::wire::{self, Message, Odometry};
 use etiquette_common::VehicleId;
@@ -47,27 +47,34 @@ pub(crate) async fn publish(
         .map_err(bus)
 }
 
-/// The beacon cells an agent subscribes to, as its vehicle moves: a
-/// subscriber per cell, and the cells it stopped watching at an earlier
-/// tick, whose subscribers go at the next (see [`Sensor::watch`] for why
-/// a lockstep run needs both halves).
+/// The beacon cells an agent watches, as its vehicle moves, and the block
+/// subscribers that hear them: a cell is held while it is wanted and one
+/// tick after (see [`Sensor::watch`] for why a lockstep run needs both
+/// halves), and a block has a subscriber while it holds a held cell. The
+/// sensor's windows take from a block only the cells watched, each from
+/// the tick it was first wanted, exactly as a subscriber per cell would.
 #[derive(Default)]
 pub(crate) struct Watched {
-    subs: BTreeMap<Cell, Subscriber<()>>,
+    cells: BTreeSet<Cell>,
     dropping: BTreeSet<Cell>,
-    /// Subscribers declared so far.
+    blocks: BTreeMap<Cell, Subscriber<()>>,
+    /// Block subscribers declared so far.
     pub declarations: usize,
-    /// The most cells subscribed at once.
+    /// The most block subscribers at once.
     pub peak: usize,
+    /// The most cells watched at once.
+    pub peak_cells: usize,
 }
 
 impl Watched {
     /// Watches the cells `wanted` (of side `cell_m`) from tick `k` on
     /// (`None`: before the vehicle entered), into `sensor`, before the
     /// agent's command of `k`:
-    /// - a cell newly wanted gets its subscriber now;
+    /// - a cell newly wanted is watched from `k + 1`, its block's
+    ///   subscriber declared now if it has none;
     /// - a cell no longer wanted is dropped from the sensor's window after
-    ///   `k`, and its subscriber at the next call;
+    ///   `k`, and let go at the next call, its block's subscriber with it
+    ///   if the block holds no other;
     /// - the sensor forgets every other vehicle last heard outside `wanted`.
     pub(crate) async fn update(
         &mut self,
@@ -78,10 +85,7 @@ impl Watched {
         k: Option<u64>,
         cell_m: f64,
     ) -> Result<(), AgentError> {
-        // (subscribers are dropped after the sensor's lock is released: a
-        // callback may be waiting for it)
-        let mut gone: Vec<Subscriber<()>> = Vec::new();
-        let new = {
+        {
             let mut sn = sensor
                 .lock()
                 .map_err(|_| AgentError::Bus("sensor poisoned".into()))?;
@@ -90,15 +94,15 @@ impl Watched {
                 if wanted.contains(&cell) {
                     sn.watch(cell, k);
                 } else {
-                    gone.extend(self.subs.remove(&cell));
+                    self.cells.remove(&cell);
                     sn.unwatch(cell);
                 }
             }
             // no longer wanted: dropped after this tick (before the vehicle
             // entered there is no tick to wait for: dropped now)
             let unwanted: Vec<Cell> = self
-                .subs
-                .keys()
+                .cells
+                .iter()
                 .filter(|c| !wanted.contains(c))
                 .copied()
                 .collect();
@@ -109,27 +113,29 @@ impl Watched {
                         self.dropping.insert(cell);
                     }
                     None => {
-                        gone.extend(self.subs.remove(&cell));
+                        self.cells.remove(&cell);
                         sn.unwatch(cell);
                     }
                 }
             }
             sn.forget_outside(wanted, cell_m);
-            let new: Vec<Cell> = wanted
-                .iter()
-                .filter(|c| !self.subs.contains_key(c))
-                .copied()
-                .collect();
-            for &cell in &new {
-                sn.watch(cell, k);
+            for &cell in wanted {
+                if self.cells.insert(cell) {
+                    sn.watch(cell, k);
+                }
             }
-            new
-        };
-        drop(gone);
-        for (cx, cy) in new {
+        }
+        let needed: BTreeSet<Cell> = self.cells.iter().map(|&c| block_of(c)).collect();
+        // (subscribers are dropped after the sensor's lock is released: a
+        // callback may be waiting for it)
+        self.blocks.retain(|b, _| needed.contains(b));
+        for &(bx, by) in &needed {
+            if self.blocks.contains_key(&(bx, by)) {
+                continue;
+            }
             let sn = Arc::clone(sensor);
             let sub = session
-                .declare_subscriber(keys.cell(cx, cy))
+                .declare_subscriber(keys.block(bx, by))
                 .callback(move |sample| {
                     if let Ok(mut sn) = sn.lock() {
                         let bytes = sample.payload().to_bytes();
@@ -138,10 +144,11 @@ impl Watched {
                 })
                 .await
                 .map_err(bus)?;
-            self.subs.insert((cx, cy), sub);
+            self.blocks.insert((bx, by), sub);
             self.declarations += 1;
         }
-        self.peak = self.peak.max(self.subs.len());
+        self.peak = self.peak.max(self.blocks.len());
+        self.peak_cells = self.peak_cells.max(self.cells.len());
         Ok(())
     }
 }
@@ -241,4 +248,38 @@ pub(crate) async fn subscribe_replies(
         );
     }
     Ok(subs)
+}
+
+#[cfg(test)]
+mod tests {
+    use etiquette_common::keys::{block_of, Keys, BLOCK_CELLS};
+    use etiquette_common::VehicleId;
+    use zenoh::key_expr::KeyExpr;
+
+    /// What a block's subscriber hears, by zenoh's own matching: every cell
+    /// of the block, and no cell of another.
+    #[test]
+    fn a_block_subscriber_hears_its_cells_and_no_others() {
+        let keys = Keys::new("bus-test");
+        let id = VehicleId::new("v0007");
+        for (bx, by) in [(0, 0), (-1, 2), (3, -4)] {
+            let block = KeyExpr::new(keys.block(bx, by)).expect("a block's key expression");
+            let b = BLOCK_CELLS;
+            for cx in bx * b - 2..(bx + 1) * b + 2 {
+                for cy in by * b - 2..(by + 1) * b + 2 {
+                    let beacon = KeyExpr::new(keys.beacon(cx, cy, &id)).expect("a beacon's key");
+                    let cell = KeyExpr::new(keys.cell(cx, cy)).expect("a cell's key expression");
+                    assert_eq!(
+                        block.intersects(&beacon),
+                        block_of((cx, cy)) == (bx, by),
+                        "{block} and {beacon}"
+                    );
+                    assert!(
+                        cell.intersects(&beacon)
+                            && block.includes(&cell) == (block_of((cx, cy)) == (bx, by))
+                    );
+                }
+            }
+        }
+    }
 }

@@ -727,6 +727,7 @@ pub async fn run(
         ticks,
         declarations: cells.declarations,
         peak_subscriptions: cells.peak,
+        peak_cells: cells.peak_cells,
         decision_us,
         decision_cpu_us,
         slowest,

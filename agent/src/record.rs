@@ -88,10 +88,12 @@ pub(crate) struct Counts {
     pub decisions_failed: u64,
     /// Ticks decided (odometry messages handled).
     pub ticks: u64,
-    /// Beacon-cell subscribers declared over the run.
+    /// Beacon-block subscribers declared over the run.
     pub declarations: usize,
-    /// The most beacon cells subscribed at once.
+    /// The most beacon-block subscribers at once.
     pub peak_subscriptions: usize,
+    /// The most beacon cells watched at once.
+    pub peak_cells: usize,
     /// Each tick's decision time (µs), odometry in to command out: wall
     /// clock, and this thread's CPU time.
     pub decision_us: Vec<u32>,
@@ -104,8 +106,9 @@ pub(crate) struct Counts {
 
 /// Writes the counts file at `path`: `counts`, the process's peak memory
 /// and its memory at the end split into its own and the shared,
-/// what `sensor` received, rejected and heard outside its cells' windows
-/// (in flight while a subscription changed), and under `--policy announce` or
+/// what `sensor` received, rejected, heard outside its cells' windows
+/// (in flight while a subscription changed) and heard from cells it does
+/// not watch (its blocks' other cells), and under `--policy announce` or
 /// `--policy reservation` the same of the announcements or reservations.
 pub(crate) fn write_counts(
     path: &Path,
@@ -115,9 +118,9 @@ pub(crate) fn write_counts(
     reserver: Option<&Mutex<Reserver>>,
 ) -> io::Result<()> {
     let memory = usage::memory_now();
-    let (rejected, received, unwatched) = sensor
+    let (rejected, received, unwatched, outside) = sensor
         .lock()
-        .map(|sn| (sn.rejected.clone(), sn.received, sn.unwatched))
+        .map(|sn| (sn.rejected.clone(), sn.received, sn.unwatched, sn.outside))
         .unwrap_or_default();
     let reservations = reserver.and_then(|rs| {
         rs.lock().ok().map(|rs| {
@@ -137,9 +140,10 @@ pub(crate) fn write_counts(
         json!({
             "rejected": rejected, "shield_ticks": counts.shield_ticks,
             "decisions_failed": counts.decisions_failed,
-            "received": received, "unwatched": unwatched, "ticks": counts.ticks, "peak_rss_kb": usage::peak_rss_kb(),
+            "received": received, "unwatched": unwatched, "outside_cells": outside, "ticks": counts.ticks, "peak_rss_kb": usage::peak_rss_kb(),
             "rss_anon_kb": memory.rss_anon_kb, "rss_file_kb": memory.rss_file_kb, "pss_kb": memory.pss_kb,
             "declarations": counts.declarations, "peak_subscriptions": counts.peak_subscriptions,
+            "peak_cells": counts.peak_cells,
             "decision_us": counts.decision_us,
             "decision_cpu_us": counts.decision_cpu_us,
             "slowest_decision": counts.slowest.map(|(k, us)| json!({"k": k, "us": us})),

@@ -9,7 +9,7 @@
 //! | `<root>/<run>/clock` | world → all | [`crate::wire::Tick`] |
 //! | `<root>/<run>/odom/<id>` | world → agent `id` | [`crate::wire::Odometry`] |
 //! | `<root>/<run>/cmd/<id>` | agent → world | [`crate::wire::Command`] |
-//! | `<root>/<run>/cell/<cx>/<cy>/<id>` | agent → agents watching the cell | [`crate::wire::Beacon`] |
+//! | `<root>/<run>/cell/<bx>/<by>/<cx>/<cy>/<id>` | agent → agents watching the cell's block | [`crate::wire::Beacon`] |
 //! | liveliness `<root>/<run>/alive/<id>` | agent | up / gone |
 //! | `<root>/<run>/announce/<point>/<id>` | agent → agents with `point` on their route; only under `--policy announce` | [`crate::wire::Announce`] |
 //! | `<root>/<run>/reserve/<j>/request/<id>` | agent → junction `j`'s manager; only under `--policy reservation` | [`crate::wire::Request`], [`crate::wire::Done`] |
@@ -19,6 +19,14 @@
 //! | `<root>/<run>/record/<shard>/<file>` | launcher of shard `shard` → shard 0's | one file of its agents' record, as written |
 //! | `<root>/<run>/part/<shard>` | launcher of shard `shard` → shard 0's | `{"files": n}`: its record is complete |
 //! | `<root>/<run>/over` | launcher of shard 0 → the other shards' | empty: the world has ended |
+//!
+//! A beacon's key names its cell `(cx, cy)` and the cell's **block**
+//! `(bx, by)`, the square of [`BLOCK_CELLS`] × [`BLOCK_CELLS`] cells that
+//! holds it ([`block_of`]). An agent subscribes per block
+//! (`cell/<bx>/<by>/**`) and takes only the cells it watches from what it
+//! hears: zenoh matches every sample a session receives against every
+//! subscriber of that session, one by one, so a few block subscribers cost
+//! far less than a hundred cell subscribers, for a few more beacons heard.
 
 use crate::VehicleId;
 
@@ -34,7 +42,8 @@ pub enum Family {
     Odometry(String),
     /// `cmd/<id>`
     Command(String),
-    /// `cell/<cx>/<cy>/<id>`
+    /// `cell/<bx>/<by>/<cx>/<cy>/<id>`, with the block that holds the cell
+    /// (a key whose block does not is not a beacon key)
     Cell(i64, i64, String),
     /// `alive/<id>`
     Alive(String),
@@ -128,20 +137,27 @@ impl Keys {
         format!("{}/cmd/*", self.base)
     }
 
-    /// A vehicle's beacon in cell `(cx, cy)`.
+    /// A vehicle's beacon in cell `(cx, cy)`, under the cell's block.
     pub fn beacon(&self, cx: i64, cy: i64, id: &VehicleId) -> String {
-        format!("{}/cell/{cx}/{cy}/{id}", self.base)
+        let (bx, by) = block_of((cx, cy));
+        format!("{}/cell/{bx}/{by}/{cx}/{cy}/{id}", self.base)
     }
 
     /// A vehicle's beacons in any cell (what an access-control list lets
     /// it put).
     pub fn beacon_any_cell(&self, id: &VehicleId) -> String {
-        format!("{}/cell/*/*/{id}", self.base)
+        format!("{}/cell/*/*/*/*/{id}", self.base)
     }
 
     /// Every beacon in cell `(cx, cy)`.
     pub fn cell(&self, cx: i64, cy: i64) -> String {
-        format!("{}/cell/{cx}/{cy}/*", self.base)
+        let (bx, by) = block_of((cx, cy));
+        format!("{}/cell/{bx}/{by}/{cx}/{cy}/*", self.base)
+    }
+
+    /// Every beacon in block `(bx, by)` (what an agent subscribes to).
+    pub fn block(&self, bx: i64, by: i64) -> String {
+        format!("{}/cell/{bx}/{by}/*/*/*", self.base)
     }
 
     /// A vehicle's announced order at a conflict point (`--policy
@@ -279,11 +295,11 @@ impl Keys {
             }
             ["reserve", j, "ready"] => Some(Family::Ready(j.parse().ok()?)),
             ["reserve", j, "alive"] => Some(Family::ManagerAlive(j.parse().ok()?)),
-            ["cell", cx, cy, id] if id_ok(id) => Some(Family::Cell(
-                cx.parse().ok()?,
-                cy.parse().ok()?,
-                (*id).to_owned(),
-            )),
+            ["cell", bx, by, cx, cy, id] if id_ok(id) => {
+                let cell: (i64, i64) = (cx.parse().ok()?, cy.parse().ok()?);
+                let block: (i64, i64) = (bx.parse().ok()?, by.parse().ok()?);
+                (block_of(cell) == block).then(|| Family::Cell(cell.0, cell.1, (*id).to_owned()))
+            }
             _ => None,
         }
     }
@@ -301,6 +317,17 @@ pub fn valid_run_prefix(run: &str) -> bool {
         && run
             .chars()
             .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.')
+}
+
+/// The side of a block of cells, in cells: 4 × 4 cells of 20 m make a
+/// block of 80 m, about the disc an agent watches about a conflict point
+/// (`horizon_m` 60 m and a cell of margin), so such a disc touches 4 to 9
+/// blocks where it touches about 50 cells.
+pub const BLOCK_CELLS: i64 = 4;
+
+/// The block `(bx, by)` that holds cell `(cx, cy)`.
+pub fn block_of((cx, cy): (i64, i64)) -> (i64, i64) {
+    (cx.div_euclid(BLOCK_CELLS), cy.div_euclid(BLOCK_CELLS))
 }
 
 /// The cell `(cx, cy)` containing the point `(x, y)` for cells of `cell_m`.
@@ -346,6 +373,13 @@ mod tests {
             k.family(&k.beacon(-1, 2, &id)),
             Some(Family::Cell(-1, 2, "v0001".into()))
         );
+        assert_eq!(k.beacon(-1, 2, &id), "etiquette/v1/t1/cell/-1/0/-1/2/v0001");
+        assert_eq!(
+            k.family("etiquette/v1/t1/cell/0/0/-1/2/v0001"),
+            None,
+            "a cell outside the key's block"
+        );
+        assert_eq!(k.family("etiquette/v1/t1/cell/-1/2/v0001"), None);
         assert_eq!(k.family(&k.alive(&id)), Some(Family::Alive("v0001".into())));
         assert_eq!(
             k.family(&k.record(2, "v0001.jsonl")),
@@ -384,5 +418,14 @@ mod tests {
         assert!(cells.contains(&(2, 0)), "margin of one cell");
         assert!(!cells.contains(&(5, 5)));
         assert_eq!(cell_of(-0.1, 0.0, 10.0), (-1, 0));
+    }
+
+    #[test]
+    fn blocks_tile_the_plane() {
+        let b = BLOCK_CELLS;
+        assert_eq!(block_of((0, 0)), (0, 0));
+        assert_eq!(block_of((b - 1, b - 1)), (0, 0));
+        assert_eq!(block_of((b, -1)), (1, -1));
+        assert_eq!(block_of((-b, -b - 1)), (-1, -2));
     }
 }

@@ -441,7 +441,7 @@ fn write_private(path: &Path, bytes: &[u8]) -> Result<(), String> {
 /// client, *egress* what it sends to one; receiving a key takes an ingress
 /// `declare_subscriber` and an egress `put`.
 ///
-/// - vehicle `i`: ingress `put` on its beacons `cell/*/*/i` and `cmd/i`;
+/// - vehicle `i`: ingress `put` on its beacons `cell/*/*/*/*/i` and `cmd/i`;
 ///   ingress `liveliness_token` on `alive/i`; it hears every beacon, the
 ///   clock and `odom/i`.
 /// - the world: ingress `put` on the clock, `odom/*` and `cell/**` (it
@@ -761,7 +761,7 @@ mod tests {
         assert_eq!(
             rule("v0002-put")["key_exprs"],
             json!([
-                "etiquette/v1/r1/cell/*/*/v0002",
+                "etiquette/v1/r1/cell/*/*/*/*/v0002",
                 "etiquette/v1/r1/cmd/v0002",
                 "etiquette/v1/r1/reserve/*/request/v0002"
             ])

@@ -530,6 +530,16 @@ fn a_street_grid_run_is_safe_and_every_vehicle_leaves() {
         "{s}"
     );
     assert!(n("declarations_per_agent_s") > 0.0, "{s}");
+    // a block subscriber holds cells: never more blocks than cells watched
+    assert!(
+        n("cells_per_agent_max") >= n("subscriptions_per_agent_max")
+            && n("cells_per_agent_median") >= n("subscriptions_per_agent_median"),
+        "{s}"
+    );
+    assert!(
+        n("beacons_outside_cells_per_agent_tick") <= n("beacons_per_agent_tick"),
+        "{s}"
+    );
     // moving vehicles re-declare: some agent declared more subscribers in
     // all than it ever held at once
     let redeclared = std::fs::read_dir(run_dir.join("agents"))

@@ -90,6 +90,13 @@ struct Window {
     until: Option<u64>,
 }
 
+/// Where a beacon's stamp falls against its cell's window.
+enum InWindow {
+    Yes,
+    No,
+    CellNotWatched,
+}
+
 /// One vehicle as the agent last knew it at a decision time.
 #[derive(Clone, Debug)]
 pub struct Known {
@@ -147,6 +154,9 @@ pub struct Sensor {
     /// Beacons heard outside a watched cell's window (not faults and not
     /// rejections: in flight when a subscription changed).
     pub unwatched: u64,
+    /// Beacons heard from a cell not watched: its block's subscriber hears
+    /// every cell of the block (and one let go may have some in flight).
+    pub outside: u64,
 }
 
 impl Sensor {
@@ -178,6 +188,7 @@ impl Sensor {
             early: BTreeMap::new(),
             lead_ticks: (agent_ready_lead_s(m) / m.scenario.params.tick_s + 1e-6).floor() as u64,
             unwatched: 0,
+            outside: 0,
         }
     }
 
@@ -230,17 +241,21 @@ impl Sensor {
         }
     }
 
-    /// Whether a beacon stamped `k`, heard on a key of `family`, is inside
-    /// its cell's window. (A key that is not a cell's is left to the
-    /// checks.)
-    fn in_window(&self, family: Option<&Family>, k: u64) -> bool {
+    /// Where a beacon stamped `k`, heard on a key of `family`, falls: in
+    /// its cell's window, outside it, or in a cell not watched. (A key that
+    /// is not a cell's is left to the checks.)
+    fn window_of(&self, family: Option<&Family>, k: u64) -> InWindow {
         let Some(&Family::Cell(cx, cy, _)) = family else {
-            return true;
+            return InWindow::Yes;
         };
         let floor = self.entry_floor.unwrap_or(u64::MAX);
-        self.windows
-            .get(&(cx, cy))
-            .is_some_and(|w| w.from.unwrap_or(floor) <= k && w.until.is_none_or(|until| k <= until))
+        match self.windows.get(&(cx, cy)) {
+            None => InWindow::CellNotWatched,
+            Some(w) if w.from.unwrap_or(floor) <= k && w.until.is_none_or(|until| k <= until) => {
+                InWindow::Yes
+            }
+            Some(_) => InWindow::No,
+        }
     }
 
     /// The fault records not yet written out.
@@ -293,9 +308,16 @@ impl Sensor {
     /// entered: the window, the checks, the continuity, the faults.
     fn take(&mut self, key: &str, sender: &str, b: Beacon, now: Instant) {
         let family = self.keys.family(key);
-        if !self.in_window(family.as_ref(), b.k) {
-            self.unwatched += 1;
-            return;
+        match self.window_of(family.as_ref(), b.k) {
+            InWindow::Yes => {}
+            InWindow::No => {
+                self.unwatched += 1;
+                return;
+            }
+            InWindow::CellNotWatched => {
+                self.outside += 1;
+                return;
+            }
         }
         if let Err(cause) = self.check(family.is_some(), sender, &b) {
             return self.reject(cause, sender);

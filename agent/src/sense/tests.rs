@@ -164,7 +164,11 @@ fn a_cell_watched_at_a_tick_takes_the_stamps_after_it_and_none_before() {
         None,
         "6 only anchored the stream"
     );
-    assert_eq!(sensor.unwatched, 3, "1, 4 and 5 were outside the window");
+    assert_eq!(sensor.unwatched, 2, "4 and 5 were outside the window");
+    assert_eq!(
+        sensor.outside, 1,
+        "1 came from a cell not watched (as its block's subscriber brings)"
+    );
 }
 
 #[test]
@@ -199,9 +203,14 @@ fn a_cell_dropped_after_a_tick_takes_its_stamps_up_to_it_in_any_order_of_arrival
         }
         hear(&mut sensor, &m, &road, 1, 1.0, 5);
         sensor.deliver(6, Instant::now());
-        (stamps_known(&sensor, &m, 7), sensor.unwatched)
+        (
+            stamps_known(&sensor, &m, 7),
+            sensor.unwatched + sensor.outside,
+        )
     };
-    // 0 was heard before the cell was watched; 4 and 5 after the drop
+    // 0 was heard before the cell was watched; 4 and 5 after the drop (in
+    // its window's end, or once the cell was let go, from a cell not
+    // watched)
     for (three_first, four_first) in [(true, true), (true, false), (false, true), (false, false)] {
         assert_eq!(
             outcome(three_first, four_first),

@@ -59,6 +59,9 @@ pub struct AgentCounts {
     pub faults: u64,
     /// Beacon-key payloads the agents heard, over all agents.
     pub received: u64,
+    /// Of those, the ones from cells the hearer did not watch (its block
+    /// subscribers' other cells), over all agents.
+    pub outside_cells: u64,
     /// Ticks the agents drove, over all agents.
     pub agent_ticks: u64,
     /// Each agent's peak resident memory (kB).
@@ -68,10 +71,12 @@ pub struct AgentCounts {
     /// Each agent's proportional set size at its end (kB): its own plus
     /// its share of the pages all the run's processes map (the binary).
     pub pss_kb: Vec<u64>,
-    /// Beacon subscriber declarations, over all agents.
+    /// Beacon subscriber (block) declarations, over all agents.
     pub declarations: u64,
-    /// Each agent's most cells watched at once.
+    /// Each agent's most beacon subscribers (blocks) at once.
     pub peak_subscriptions: Vec<u64>,
+    /// Each agent's most cells watched at once.
+    pub peak_cells: Vec<u64>,
     /// Every tick's decision time (µs, from odometry to command), over all
     /// agents.
     pub decision_us: Vec<u32>,
@@ -143,12 +148,14 @@ pub fn merge_agent_records(run_dir: &Path) -> Result<AgentCounts, String> {
             out.shield_ticks += n("shield_ticks").unwrap_or(0);
             out.decisions_failed += n("decisions_failed").unwrap_or(0);
             out.received += n("received").unwrap_or(0);
+            out.outside_cells += n("outside_cells").unwrap_or(0);
             out.agent_ticks += n("ticks").unwrap_or(0);
             out.peak_rss_kb.extend(n("peak_rss_kb"));
             out.rss_anon_kb.extend(n("rss_anon_kb"));
             out.pss_kb.extend(n("pss_kb"));
             out.declarations += n("declarations").unwrap_or(0);
             out.peak_subscriptions.extend(n("peak_subscriptions"));
+            out.peak_cells.extend(n("peak_cells"));
             let times = |key: &str, into: &mut Vec<u32>| {
                 if let Some(a) = v.get(key).and_then(Value::as_array) {
                     into.extend(

@@ -429,6 +429,12 @@ pub fn summarize(
             "beacons_per_agent_tick".into(),
             ((per_tick * 100.0).round() / 100.0).into(),
         );
+        // of which from cells the hearer does not watch (its blocks' others)
+        let outside = counts.outside_cells as f64 / counts.agent_ticks as f64;
+        extra.insert(
+            "beacons_outside_cells_per_agent_tick".into(),
+            ((outside * 100.0).round() / 100.0).into(),
+        );
     }
     extra.extend(decision_times(&counts));
     // the world's tick, phase by phase (ms per tick)
@@ -452,11 +458,16 @@ pub fn summarize(
             extra.insert(format!("{name}_median"), mb(median).into());
         }
     }
-    // what the agents listened to: cells watched at once (each agent's
-    // peak), and declarations per agent per simulated second
+    // what the agents listened to: block subscribers and cells watched at
+    // once (each agent's peak), and declarations per agent per simulated
+    // second
     if let Some((median, max)) = median_and_max(&counts.peak_subscriptions) {
         extra.insert("subscriptions_per_agent_max".into(), max.into());
         extra.insert("subscriptions_per_agent_median".into(), median.into());
+    }
+    if let Some((median, max)) = median_and_max(&counts.peak_cells) {
+        extra.insert("cells_per_agent_max".into(), max.into());
+        extra.insert("cells_per_agent_median".into(), median.into());
     }
     let agent_s = counts.agent_ticks as f64 * m.scenario.params.tick_s;
     if agent_s > 0.0 {
