@@ -333,8 +333,10 @@ pub async fn run(
                 // a stale beacon is carried forward at its speed
                 s: kn.beacon.s + kn.beacon.v * kn.age as f64 * dt,
                 v: kn.beacon.v,
+                a: kn.beacon.a,
                 entered_at: kn.beacon.entered_at,
                 ahead: Vec::new(),
+                braking_ahead: Vec::new(),
                 hazard: kn.beacon.hazard,
                 xi: slack(others_xi, kn.beacon.entered_at),
             })
@@ -343,8 +345,10 @@ pub async fn run(
                 route: b.route as usize,
                 s: b.s,
                 v: b.v,
+                a: b.a,
                 entered_at: b.entered_at,
                 ahead: Vec::new(),
+                braking_ahead: Vec::new(),
                 hazard: false,
                 xi: slack(own_xi, b.entered_at),
             }))

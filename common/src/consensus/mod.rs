@@ -98,7 +98,16 @@ pub struct Ahead {
     pub route: usize,
     /// It stands: slower than [`STANDING_MPS`].
     pub standing: bool,
+    /// Where its front would come to rest (m, on the other's route) if it
+    /// kept braking as its beacon says: its front if it stands, infinity
+    /// if it does not brake by [`BRAKING_MPS2`] or more.
+    pub stop_m: f64,
 }
+
+/// A vehicle braking by this much (m/s²) or more is projected to rest
+/// where its present braking would stop it, for the room beyond a zone
+/// ([`Observed::braking_ahead`]).
+pub const BRAKING_MPS2: f64 = 0.5;
 
 /// Below this speed (m/s) a vehicle stands, for [`Ahead::standing`].
 pub const STANDING_MPS: f64 = 0.05;
@@ -114,6 +123,8 @@ pub struct Observed {
     pub s: f64,
     /// Speed (m/s).
     pub v: f64,
+    /// Acceleration (m/s²), as its beacon says.
+    pub a: f64,
     /// When it entered the network (s), as its beacons say.
     pub entered_at: f64,
     /// Other vehicles ahead of it on its path ([`set_ahead`]): every one
@@ -122,6 +133,10 @@ pub struct Observed {
     /// before its line, and no zone orders it while one stands there that
     /// the zone does not order. Empty: nobody ahead.
     pub ahead: Vec<Ahead>,
+    /// The vehicles ahead of it on its path that are not in
+    /// [`Observed::ahead`] and brake by [`BRAKING_MPS2`] or more: where
+    /// they will stand decides whether there is room beyond a zone.
+    pub braking_ahead: Vec<Ahead>,
     /// Its hazard lights are on: it is disabled.
     pub hazard: bool,
     /// The slack ξ the deciding agent gives it: its own ξ for itself, the
@@ -396,23 +411,23 @@ pub fn decide_at(
                 .ahead
                 .iter()
                 .any(|a| a.standing && a.front_m < m.line && point.member(a.route).is_none());
-            // No room beyond: a vehicle stands ahead on its path, wholly
-            // past its line, short of where it could wait with its rear
-            // clear of the chain (a length and the minimum gap behind that
-            // one). Gone in, it could not get out, and would hold the zone
-            // for the others; so until that one moves, a vehicle that can
-            // still stop has no turn here, as behind a disabled vehicle.
-            // Without it the 4 × 4 grid at 9 600 veh/h locked up: from
-            // 241 s on, 41 vehicles stood inside 42 zones, 227 of the 234
-            // in the network at rest. With it, a heavier `grid-small` jams
-            // but keeps moving (it acts only once the vehicle ahead stands,
-            // so one can still go in behind one that stops later).
+            // No room beyond: a vehicle ahead on its path, wholly past its
+            // line, stands (or brakes to stand) short of where this one
+            // could wait with its rear clear of the chain (a length and
+            // the minimum gap behind that one). Gone in, it could not get
+            // out, and would hold the zone for the others; so until that
+            // one moves on, a vehicle that can still stop has no turn
+            // here, as behind a disabled vehicle. Without it the 4 × 4
+            // grid at 9 600 veh/h locked up: from 241 s on, 41 vehicles
+            // stood inside 42 zones, 227 of the 234 in the network at
+            // rest. Judged on standing vehicles alone, a heavier
+            // `grid-small` still jammed: a vehicle went in behind one that
+            // was braking to a stop beyond the zone, and stood in it.
             let no_room = !is_committed(m.line - o.s, o.v.max(0.0), params)
-                && o.ahead.iter().any(|a| {
+                && o.ahead.iter().chain(&o.braking_ahead).any(|a| {
                     let rear = a.front_m - params.length_m;
-                    a.standing
-                        && rear >= m.line
-                        && rear < m.clear + params.length_m + params.gap_min_m
+                    let rear_at_rest = a.stop_m - params.length_m;
+                    rear >= m.line && rear_at_rest < m.clear + params.length_m + params.gap_min_m
                 });
             (!stuck && !held && !no_room && merged && inside && m.at - o.s <= horizon_m).then(
                 || {

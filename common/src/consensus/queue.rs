@@ -9,7 +9,7 @@
 //! vehicle at a zone of their own: a cycle of eight vehicles across two
 //! junctions of `load/grid-4x4`, standing for good.
 
-use super::{Ahead, Observed, STANDING_MPS};
+use super::{Ahead, Observed, BRAKING_MPS2, STANDING_MPS};
 use crate::run::RunRoad;
 use crate::Params;
 
@@ -28,26 +28,46 @@ pub fn set_ahead(observed: &mut [Observed], road: &RunRoad, t: f64, params: &Par
         .iter()
         .any(|o| t - o.entered_at >= params.max_wait_s);
     let length_m = params.length_m;
-    let ahead: Vec<Vec<Ahead>> = observed
+    let braking = |q: &Observed| q.v >= STANDING_MPS && q.a <= -BRAKING_MPS2;
+    let ahead: Vec<(Vec<Ahead>, Vec<Ahead>)> = observed
         .iter()
         .map(|o| {
-            observed
-                .iter()
-                .filter(|q| q.id != o.id && (all || q.v < STANDING_MPS))
-                .filter_map(|q| {
-                    let gap = road.gap_ahead(o.route, o.s, q.route, q.s, length_m)?;
-                    Some(Ahead {
-                        front_m: o.s + gap + length_m,
-                        entered_at: q.entered_at,
-                        route: q.route,
-                        standing: q.v < STANDING_MPS,
-                    })
-                })
-                .collect()
+            let (mut queued, mut braking_ahead) = (Vec::new(), Vec::new());
+            for q in observed.iter().filter(|q| q.id != o.id) {
+                let queue = all || q.v < STANDING_MPS;
+                if !queue && !braking(q) {
+                    continue;
+                }
+                let Some(gap) = road.gap_ahead(o.route, o.s, q.route, q.s, length_m) else {
+                    continue;
+                };
+                let front_m = o.s + gap + length_m;
+                let stop_m = if q.v < STANDING_MPS {
+                    front_m
+                } else if braking(q) {
+                    front_m + q.v * q.v / (2.0 * -q.a)
+                } else {
+                    f64::INFINITY
+                };
+                let a = Ahead {
+                    front_m,
+                    entered_at: q.entered_at,
+                    route: q.route,
+                    standing: q.v < STANDING_MPS,
+                    stop_m,
+                };
+                if queue {
+                    queued.push(a);
+                } else {
+                    braking_ahead.push(a);
+                }
+            }
+            (queued, braking_ahead)
         })
         .collect();
-    for (o, a) in observed.iter_mut().zip(ahead) {
+    for (o, (a, b)) in observed.iter_mut().zip(ahead) {
         o.ahead = a;
+        o.braking_ahead = b;
     }
 }
 

@@ -6,8 +6,10 @@ fn obs(id: &str, route: usize, s: f64, v: f64) -> Observed {
         route,
         s,
         v,
+        a: 0.0,
         entered_at: 0.0,
         ahead: Vec::new(),
+        braking_ahead: Vec::new(),
         hazard: false,
         xi: 0.0,
     }
@@ -164,6 +166,7 @@ fn the_max_wait_rule_serves_no_one_before_the_queue_ahead_of_it() {
         entered_at: 50.0,
         route: 0,
         standing: false,
+        stop_m: f64::INFINITY,
     };
     a.ahead = vec![moving_ahead(line(0) - 3.0)];
     let queued = vec![a.clone(), b];
@@ -216,6 +219,7 @@ fn no_zone_orders_a_car_behind_one_that_stands_and_leaves_its_path_before_it() {
         entered_at: 0.0,
         route,
         standing,
+        stop_m: if standing { front_m } else { f64::INFINITY },
     };
     let mut held = a.clone();
     held.ahead = vec![ahead(true, line(0) - 3.0, 2)];
@@ -350,8 +354,10 @@ proptest::proptest! {
                     route,
                     s,
                     v: f64::from(v) * 1.5,
+                    a: 0.0,
                     entered_at: t - waited,
                     ahead: Vec::new(),
+                    braking_ahead: Vec::new(),
                     hazard: false,
                     xi: 0.0,
                 });
@@ -396,6 +402,11 @@ fn no_zone_orders_a_car_that_could_not_get_out_beyond_it() {
         entered_at: 0.0,
         route: 0,
         standing,
+        stop_m: if standing {
+            rear + p.length_m
+        } else {
+            f64::INFINITY
+        },
     };
     let room = m0.clear + p.length_m + p.gap_min_m;
     let mut boxed = a.clone();
@@ -413,8 +424,67 @@ fn no_zone_orders_a_car_that_could_not_get_out_beyond_it() {
         a.ahead = vec![other];
         assert_eq!(order(&a, "b").map(|o| o.len()), Some(2), "{other:?}");
     }
+    // a vehicle still moving but braking to rest short of room holds it
+    // back too; braking to rest beyond room, it does not
+    let braking = |rear: f64, rest_rear: f64| Ahead {
+        stop_m: rest_rear + p.length_m,
+        ..past(rear, false)
+    };
+    let mut to_stop = a.clone();
+    to_stop.braking_ahead = vec![braking(m0.line + 1.0, room - 0.5)];
+    assert_eq!(order(&to_stop, "a"), None, "braking to rest in the way");
+    to_stop.braking_ahead = vec![braking(m0.line + 1.0, room + 0.1)];
+    assert_eq!(
+        order(&to_stop, "b").map(|o| o.len()),
+        Some(2),
+        "room at rest"
+    );
+    to_stop.braking_ahead = vec![braking(m0.line - 0.5, room - 0.5)];
+    assert_eq!(
+        order(&to_stop, "b").map(|o| o.len()),
+        Some(2),
+        "not yet wholly past a's line"
+    );
     // and a car that can no longer stop before its line is ordered as it is
     let mut late = obs("a", 0, m0.line - 1.0, 6.0);
     late.ahead = vec![past(room - 0.5, true)];
     assert_eq!(order(&late, "b").map(|o| o.len()), Some(2), "committed");
+}
+
+#[test]
+fn set_ahead_projects_where_a_braking_vehicle_ahead_comes_to_rest() {
+    let sc = crate::scenario::Scenario::parse_toml(
+        include_str!("../../../scenarios/cross-smoke.toml"),
+        "cross-smoke.toml",
+    )
+    .expect("the smoke scenario parses");
+    let road = crate::run::RunRoad::new(&sc).expect("its road builds");
+    let p = sc.params;
+    // on route 0 (about 44 m long): "me" at 2 m, and ahead of it three
+    // others, one behind another: one cruising, one braking, one standing
+    let at = |id: &str, s: f64, v: f64, a: f64| Observed {
+        a,
+        ..obs(id, 0, s, v)
+    };
+    let mut observed = vec![
+        at("me", 2.0, 8.0, 0.0),
+        at("cruising", 10.0, 8.0, 0.0),
+        at("braking", 18.0, 6.0, -2.0),
+        at("standing", 30.0, 0.0, -1.0),
+    ];
+    set_ahead(&mut observed, &road, 10.0, &p);
+    let me = &observed[0];
+    assert_eq!(me.ahead.len(), 1, "only the standing one queues: {me:?}");
+    assert!(me.ahead[0].standing && (me.ahead[0].front_m - 30.0).abs() < 1e-9);
+    assert!(road.routes[0].path.length() > 35.0);
+    assert_eq!(me.ahead[0].stop_m, me.ahead[0].front_m);
+    assert_eq!(me.braking_ahead.len(), 1, "{me:?}");
+    let b = &me.braking_ahead[0];
+    assert!((b.front_m - 18.0).abs() < 1e-9, "{b:?}");
+    assert!(
+        (b.stop_m - (18.0 + 36.0 / 4.0)).abs() < 1e-9,
+        "v²/2b beyond: {b:?}"
+    );
+    // the cruising one is in neither list, and nobody is ahead of the last
+    assert!(observed[3].ahead.is_empty() && observed[3].braking_ahead.is_empty());
 }
