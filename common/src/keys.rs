@@ -23,7 +23,7 @@
 //! A beacon's key names its cell `(cx, cy)` and the cell's **block**
 //! `(bx, by)`, the square of [`BLOCK_CELLS`] × [`BLOCK_CELLS`] cells that
 //! holds it ([`block_of`]). An agent subscribes per block
-//! (`cell/<bx>/<by>/**`) and takes only the cells it watches from what it
+//! (`cell/<bx>/<by>/*/*/*`, [`Keys::block`]) and takes only the cells it watches from what it
 //! hears: zenoh matches every sample a session receives against every
 //! subscriber of that session, one by one, so a few block subscribers cost
 //! far less than a hundred cell subscribers, for a few more beacons heard.

@@ -28,32 +28,32 @@ pub fn set_ahead(observed: &mut [Observed], road: &RunRoad, t: f64, params: &Par
         .iter()
         .any(|o| t - o.entered_at >= params.max_wait_s);
     let length_m = params.length_m;
-    let braking = |q: &Observed| q.v >= STANDING_MPS && q.a <= -BRAKING_MPS2;
     let ahead: Vec<(Vec<Ahead>, Vec<Ahead>)> = observed
         .iter()
         .map(|o| {
             let (mut queued, mut braking_ahead) = (Vec::new(), Vec::new());
             for q in observed.iter().filter(|q| q.id != o.id) {
-                let queue = all || q.v < STANDING_MPS;
-                if !queue && !braking(q) {
+                let standing = q.v < STANDING_MPS;
+                let brakes = !standing && q.a <= -BRAKING_MPS2;
+                let queue = all || standing;
+                if !queue && !brakes {
                     continue;
                 }
                 let Some(gap) = road.gap_ahead(o.route, o.s, q.route, q.s, length_m) else {
                     continue;
                 };
                 let front_m = o.s + gap + length_m;
-                let stop_m = if q.v < STANDING_MPS {
-                    front_m
-                } else if braking(q) {
-                    front_m + q.v * q.v / (2.0 * -q.a)
-                } else {
-                    f64::INFINITY
+                // where it comes to rest at its present braking
+                let stop_m = match (standing, brakes) {
+                    (true, _) => front_m,
+                    (false, true) => front_m + q.v * q.v / (2.0 * -q.a),
+                    (false, false) => f64::INFINITY,
                 };
                 let a = Ahead {
                     front_m,
                     entered_at: q.entered_at,
                     route: q.route,
-                    standing: q.v < STANDING_MPS,
+                    standing,
                     stop_m,
                 };
                 if queue {
