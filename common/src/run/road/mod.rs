@@ -32,9 +32,13 @@
 use std::collections::BTreeMap;
 
 use crate::consensus::{ConflictPoint, Join, Member};
-use crate::road::{ConflictKind, Point, Polyline, RoadLayout, Route, EXTENT_MAX_M};
+use crate::road::{Point, RoadLayout, Route};
 use crate::scenario::Scenario;
 use crate::shield;
+
+mod near;
+
+use near::{contacts, shared_stretches, Boxed};
 
 /// Added (m) to the clearance two centre lines need for vehicles on them to
 /// be side by side, for rounding and for the sampling of the paths.
@@ -108,11 +112,6 @@ pub const SAME_POINT_M: f64 = 0.5;
 /// with less room between them are a *chain*: one stop line, before the
 /// first.
 pub const PARK_ROOM_M: f64 = shield::STANDOFF_M + 0.5;
-
-/// How far (m) past the end of a shared sub-path the range sensor keeps
-/// looking along the other route for a vehicle that has just parted: as far
-/// as the two centre lines stay nearer than the zone clearance.
-const TAIL_MAX_M: f64 = 60.0;
 
 /// A stretch along which route `q`'s path is route `r`'s, seen from `r`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -218,8 +217,14 @@ impl RunRoad {
             };
             p.width_m + p.epsilon_m + CLEARANCE_MARGIN_M + bulge(a, sa) + bulge(b, sb)
         };
-        let shared = shared_stretches(&layout, &clearance);
-        let cs = contacts(&layout, &shared, &clearance);
+        // no pair needs more: the tightest bend's bulge on both sides
+        let clearance_max = p.width_m
+            + p.epsilon_m
+            + CLEARANCE_MARGIN_M
+            + 2.0 * footprint_bulge_m(0.0, p.length_m, p.width_m);
+        let paths: Vec<Boxed<'_>> = layout.routes.iter().map(|r| Boxed::new(&r.path)).collect();
+        let shared = shared_stretches(&layout, &paths, &clearance);
+        let cs = contacts(&layout, &paths, &shared, &clearance, clearance_max);
 
         // Group the pairwise contacts by place.
         let mut group: Vec<usize> = (0..cs.len()).collect();
@@ -230,8 +235,16 @@ impl RunRoad {
             }
             i
         }
-        for i in 0..cs.len() {
-            for j in i + 1..cs.len() {
+        // (a component's root is its least index, whatever the order of
+        // the unions: so pairs may be taken in order of x, and only those
+        // less than SAME_POINT_M apart in x, with a margin for rounding)
+        let mut by_x: Vec<usize> = (0..cs.len()).collect();
+        by_x.sort_by(|&i, &j| cs[i].point.x.total_cmp(&cs[j].point.x));
+        for (n, &i) in by_x.iter().enumerate() {
+            for &j in by_x[n + 1..]
+                .iter()
+                .take_while(|&&j| cs[j].point.x - cs[i].point.x <= SAME_POINT_M + 1e-9)
+            {
                 if (cs[i].point - cs[j].point).norm() <= SAME_POINT_M {
                     let (a, b) = (root(&mut group, i), root(&mut group, j));
                     group[a.max(b)] = a.min(b);
@@ -492,215 +505,4 @@ impl RunRoad {
     pub fn shared(&self, r: usize, other: usize) -> &[Stretch] {
         self.shared.get(&(r, other)).map_or(&[], Vec::as_slice)
     }
-}
-
-/// Every stretch two routes share (entry lanes before their split, merges'
-/// shared sub-paths), both ways round, with the tail past each end where
-/// the paths are still nearer than `clearance` (m).
-fn shared_stretches(
-    layout: &RoadLayout,
-    clearance: &Clearance<'_>,
-) -> BTreeMap<(usize, usize), Vec<Stretch>> {
-    let mut out: BTreeMap<(usize, usize), Vec<Stretch>> = BTreeMap::new();
-    let mut add = |r: usize, q: usize, lo_r: f64, lo_q: f64, len: f64| {
-        for (a, b, lo_a, lo_b) in [(r, q, lo_r, lo_q), (q, r, lo_q, lo_r)] {
-            let (pa, pb) = (&layout.routes[a].path, &layout.routes[b].path);
-            let hi_a = lo_a + len;
-            let tail = near_reach(pa, a, pb, b, hi_a, 1.0, TAIL_MAX_M, clearance) - hi_a;
-            out.entry((a, b)).or_default().push(Stretch {
-                lo: lo_a,
-                hi: hi_a,
-                offset: lo_a - lo_b,
-                tail,
-            });
-        }
-    };
-    for sp in &layout.splits {
-        add(sp.routes[0], sp.routes[1], 0.0, 0.0, sp.shared_m);
-    }
-    for c in &layout.conflicts {
-        if c.kind == ConflictKind::Merge {
-            add(c.routes[0], c.routes[1], c.at[0], c.at[1], c.shared_m);
-        }
-    }
-    out
-}
-
-/// Two routes meeting: a conflict of [`crate::road::find_conflicts`] (a
-/// crossing or a merge) or a near miss (the centre lines pass nearer than
-/// the pair's clearance without meeting), with the stretch of each route
-/// about the point along which the other is that near.
-#[derive(Clone, Copy, Debug)]
-struct Contact {
-    routes: [usize; 2],
-    at: [f64; 2],
-    point: Point,
-    merge: bool,
-    /// Per route, `[from, to]` in route distance (m).
-    extent: [[f64; 2]; 2],
-}
-
-/// How near (m) the centre lines of two routes may come at given route
-/// distances on each: `(a, s_a, b, s_b)`.
-type Clearance<'a> = dyn Fn(usize, f64, usize, f64) -> f64 + 'a;
-
-/// Sampling step (m) of the search for near misses.
-const NEAR_STEP_M: f64 = 0.25;
-
-/// The route distance (m) of the point of `path` nearest `p`, and the
-/// distance (m) to it.
-fn project(path: &Polyline, p: Point) -> (f64, f64) {
-    let mut best = (0.0, f64::INFINITY);
-    let mut s0 = 0.0;
-    for w in path.points().windows(2) {
-        let d = w[1] - w[0];
-        let len = d.norm();
-        let t = ((p - w[0]).dot(&d) / (len * len)).clamp(0.0, 1.0);
-        let dist = (w[0] + d * t - p).norm();
-        if dist < best.1 {
-            best = (s0 + t * len, dist);
-        }
-        s0 += len;
-    }
-    best
-}
-
-/// How far along `pa` (route `a`) from `from`, in direction `dir` (±1) and
-/// at most `limit` (m), `pb` (route `b`) stays nearer than the clearance:
-/// the route distance (m) of the last near sample, marching in
-/// [`NEAR_STEP_M`] steps and across gaps of up to [`NEAR_GAP_M`] (where the
-/// clearance steps up as a footprint's bulge comes in).
-#[allow(clippy::too_many_arguments)]
-fn near_reach(
-    pa: &Polyline,
-    a: usize,
-    pb: &Polyline,
-    b: usize,
-    from: f64,
-    dir: f64,
-    limit: f64,
-    clearance: &Clearance<'_>,
-) -> f64 {
-    let mut last = from;
-    let mut x = from;
-    loop {
-        x += dir * NEAR_STEP_M;
-        if (x - from).abs() > limit
-            || !(0.0..=pa.length()).contains(&x)
-            || (x - last).abs() > NEAR_GAP_M
-        {
-            return last;
-        }
-        let (sb, d) = project(pb, pa.pose_at(x).position);
-        if d < clearance(a, x, b, sb) {
-            last = x;
-        }
-    }
-}
-
-/// Largest gap (m) [`near_reach`] steps across.
-const NEAR_GAP_M: f64 = 2.0;
-
-/// Every pair of routes' contacts: their conflicts, each with its extent at
-/// the pair's clearance (as [`RoadLayout::extent`] measures it, with the
-/// clearance taken where each footprint is), and their near misses:
-/// stretches where the centre lines are nearer than the clearance that no
-/// conflict's extent and no shared sub-path (with its tail) covers — the
-/// opposing left turns of a four-way pass 3.1 m apart, close enough for
-/// their footprints to come within ε on the curve.
-fn contacts(
-    layout: &RoadLayout,
-    shared: &BTreeMap<(usize, usize), Vec<Stretch>>,
-    clearance: &Clearance<'_>,
-) -> Vec<Contact> {
-    let mut out: Vec<Contact> = layout
-        .conflicts
-        .iter()
-        .map(|c| Contact {
-            routes: c.routes,
-            at: c.at,
-            point: c.point,
-            merge: c.kind == ConflictKind::Merge,
-            extent: [0, 1].map(|k| {
-                let (a, b) = (c.routes[k], c.routes[1 - k]);
-                let (pa, pb) = (&layout.routes[a].path, &layout.routes[b].path);
-                let reach =
-                    |dir: f64| near_reach(pa, a, pb, b, c.at[k], dir, EXTENT_MAX_M, clearance);
-                let to = match c.kind {
-                    ConflictKind::Crossing => reach(1.0),
-                    // after the join the two are one path: car-following
-                    ConflictKind::Merge => c.at[k],
-                };
-                [reach(-1.0), to]
-            }),
-        })
-        .collect();
-    let n = layout.routes.len();
-    let mut found = Vec::new();
-    for r in 0..n {
-        // Routes of one entry lane are one file until they part, and the
-        // range sensor keeps the follower behind until the paths are apart
-        // (the split's tail): never a conflict.
-        for q in (r + 1..n).filter(|&q| layout.split(r, q).is_none()) {
-            let (pr, pq) = (&layout.routes[r].path, &layout.routes[q].path);
-            // stretches of `r` (or of `q`) already accounted for
-            let covered = |route: usize, other: usize, s: f64| {
-                out.iter().any(|c| {
-                    c.routes == [r, q] && {
-                        let k = usize::from(route == q);
-                        s >= c.extent[k][0] - NEAR_STEP_M && s <= c.extent[k][1] + NEAR_STEP_M
-                    }
-                }) || shared.get(&(route, other)).is_some_and(|v| {
-                    v.iter()
-                        .any(|st| s >= st.lo - NEAR_STEP_M && s <= st.hi + st.tail + NEAR_STEP_M)
-                })
-            };
-            let mut runs: Vec<(f64, f64, f64, f64)> = Vec::new(); // from, to, closest s, its distance
-            let mut s = 0.0;
-            while s <= pr.length() {
-                let (sq, d) = project(pq, pr.pose_at(s).position);
-                if d < clearance(r, s, q, sq) && !covered(r, q, s) {
-                    match runs.last_mut() {
-                        Some(run) if s - run.1 <= NEAR_STEP_M + 1e-9 => {
-                            run.1 = s;
-                            if d < run.3 {
-                                run.2 = s;
-                                run.3 = d;
-                            }
-                        }
-                        _ => runs.push((s, s, s, d)),
-                    }
-                }
-                s += NEAR_STEP_M;
-            }
-            for (from, to, closest, _) in runs {
-                let pos = pr.pose_at(closest).position;
-                let (sq, _) = project(pq, pos);
-                let along_q = |dir: f64| {
-                    let mut x = sq;
-                    loop {
-                        let next = x + dir * NEAR_STEP_M;
-                        if !(0.0..=pq.length()).contains(&next) || covered(q, r, next) {
-                            break x;
-                        }
-                        let (sr, d) = project(pr, pq.pose_at(next).position);
-                        if d >= clearance(r, sr, q, next) {
-                            break x;
-                        }
-                        x = next;
-                    }
-                };
-                let at_q = pq.pose_at(sq).position;
-                found.push(Contact {
-                    routes: [r, q],
-                    at: [closest, sq],
-                    point: Point::new(0.5 * (pos.x + at_q.x), 0.5 * (pos.y + at_q.y)),
-                    merge: false,
-                    extent: [[from, to], [along_q(-1.0), along_q(1.0)]],
-                });
-            }
-        }
-    }
-    out.extend(found);
-    out
 }
