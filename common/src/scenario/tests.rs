@@ -247,7 +247,7 @@ fn every_shipped_scenario_loads_and_builds() {
         let demand = s.draw_demand(s.seed);
         assert!(!demand.is_empty(), "{stem}");
         // a shipped scenario is a run one machine can hold; the largest,
-        // `grid` (the scale scenario), draws about 800
+        // `grid` (the scale scenario), draws about 600
         assert!(demand.len() < 1000, "{stem}: {} vehicles", demand.len());
         assert!(s.duration_s <= 300.0, "{stem}");
     }
