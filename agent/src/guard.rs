@@ -169,7 +169,7 @@ impl Shield<'_> {
             let proven = shield::proofs(&seen, &leaders, &queue, one_file, self.turns, p);
             stale |= seen.iter().zip(&proven).any(|(o, &proven)| {
                 !proven
-                    && (o.v <= 0.0
+                    && (o.v <= shield::REST_MPS
                         || Seen {
                             ticks: self.lag + 1,
                             ..*o

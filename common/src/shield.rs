@@ -71,13 +71,35 @@ pub const STOP_MARGIN_M: f64 = 0.2;
 /// at their lines never block each other for good.
 pub const STANDOFF_M: f64 = 2.0;
 
+/// Below this speed (m/s) a vehicle counts as at rest for [`stoppable`]:
+/// it stops within `v²/(2·b_max)` (under 0.1 µm), so it needs no
+/// [`STOP_MARGIN_M`]. A hold approaches its mark asymptotically and leaves
+/// a vehicle "stopped" at speeds such as 3·10⁻⁹ m/s that never reach 0;
+/// judged as moving, one left so within the margin of its line — bound
+/// there, 0.15 m back — was unprovable to everyone, even outside its turn,
+/// and froze a junction of `scenarios/grid.toml` for good.
+pub const REST_MPS: f64 = 1e-3;
+
 /// Whether a vehicle `x` m before the zone entry at `v` m/s can still stop
-/// [`STOP_MARGIN_M`] before it at `b_max` — or is at rest before it.
+/// [`STOP_MARGIN_M`] before it at `b_max` — or is at rest before it (below
+/// [`REST_MPS`], able to stop before it at all). Monotone: stoppable at
+/// `(x, v)`, it is at any `x' ≥ x` and `v' ≤ v`.
 pub fn stoppable(x: f64, v: f64, p: &Params) -> bool {
+    with_margin(x, v, p) || at_rest_before(x, v, REST_MPS, p)
+}
+
+/// [`stoppable`] with the margin for every vehicle that moves at all.
+fn with_margin(x: f64, v: f64, p: &Params) -> bool {
     if v <= 0.0 {
         return x > 0.0;
     }
     x - STOP_MARGIN_M > 0.0 && v * v / (2.0 * p.b_max_mps2) < x - STOP_MARGIN_M
+}
+
+/// Whether a vehicle `x` m before the zone entry is at rest before it: at
+/// `v` no faster than `rest` m/s, and able to stop before it.
+fn at_rest_before(x: f64, v: f64, rest: f64, p: &Params) -> bool {
+    v <= rest && x > 0.0 && v * v / (2.0 * p.b_max_mps2) < x
 }
 
 /// Where (m before the stop line) a held vehicle that can no longer make
@@ -294,6 +316,11 @@ pub fn follow(lead: Option<Lead>, v: f64, u: f64, p: &Params) -> f64 {
 /// The largest acceleration `≤ u` that leaves a vehicle `x` m before the
 /// zone entry at `v` m/s stoppable after one tick. `None` if it is not
 /// stoppable now (then nothing can make it so).
+///
+/// It keeps the [`STOP_MARGIN_M`] wherever the vehicle moves; at rest
+/// within the margin (below [`REST_MPS`]) it only lets the speed at least
+/// halve each tick, so a held vehicle never creeps on at the speed that
+/// counts as rest (it creeps less than `2·v·dt` in all).
 pub fn hold(x: f64, v: f64, u: f64, p: &Params) -> Option<f64> {
     if !stoppable(x, v, p) {
         return None;
@@ -303,7 +330,8 @@ pub fn hold(x: f64, v: f64, u: f64, p: &Params) -> Option<f64> {
     // tip the vehicle over.
     let after = |a: f64| {
         let st = step(VehicleState { s: 0.0, v, a: 0.0 }, a, p.tick_s, p);
-        stoppable(x - st.s - 1e-9, st.v, p)
+        let x = x - st.s - 1e-9;
+        with_margin(x, st.v, p) || at_rest_before(x, st.v, REST_MPS.min(0.5 * v), p)
     };
     let u = u.clamp(-p.b_max_mps2, p.a_max_mps2);
     if after(u) {
@@ -491,6 +519,91 @@ mod tests {
     }
 
     #[test]
+    fn a_vehicle_stopped_within_the_margin_of_its_line_is_at_rest() {
+        let p = Params::default();
+        let turns = Turns::with_colours(4);
+        // as `v0453` stood in `scenarios/grid.toml` (seed 1, from 326 s):
+        // bound 0.15 m before its line, its speed left at 3·10⁻⁹ m/s by
+        // the hold that stopped it; beacon two ticks old, outside its turn
+        let bound = Seen {
+            line_m: 153.45,
+            exit_m: 163.05,
+            s: 153.300_016_540_321_42,
+            v: 2.887_619_585_950_635_4e-9,
+            ticks: 2,
+            bound: Some(Bound {
+                colour: 1,
+                stamp: 3299,
+            }),
+            queue: Some((67, 233.45)),
+        };
+        assert!(!turns.any_turn(3299, 3301, 1));
+        assert!(bound.proven_by_turn(&turns, &p));
+        assert!(may_commit(&[bound], false, &turns, &p));
+        // not from the beacon alone: flat out it could reach its line
+        assert!(!bound.proven_stoppable(&p));
+        // and it can hold itself there
+        let x = bound.line_m - bound.s;
+        let a = hold(x, bound.v, p.a_max_mps2, &p).expect("stoppable");
+        let st = step(
+            VehicleState {
+                s: 0.0,
+                v: bound.v,
+                a: 0.0,
+            },
+            a,
+            p.tick_s,
+            &p,
+        );
+        assert!(stoppable(x - st.s, st.v, &p));
+        // a crawl is not rest: at 1 cm/s it needs the margin
+        assert!(!stoppable(x, 0.01, &p));
+        assert!(stoppable(x, REST_MPS, &p));
+        assert!(!stoppable(0.0, 0.0, &p));
+    }
+
+    /// A bound vehicle `x` m before its line at `v` m/s, that obeys its
+    /// turns (gives up stoppability only in them, otherwise holds) while
+    /// it would rather do `wants`: whenever the turn proof from its beacon
+    /// at `stamp` names a moment, it is stoppable then.
+    fn turn_proof_holds(
+        (mut x, mut v): (f64, f64),
+        stamp: u64,
+        colour: usize,
+        wants: &[f64],
+        turns: &Turns,
+        p: &Params,
+    ) -> Result<(), TestCaseError> {
+        for (i, &u) in wants.iter().enumerate() {
+            let k = stamp + i as u64;
+            // the vehicle's own rule at decision tick k
+            let u = if turns.in_turn(k, colour) {
+                u
+            } else {
+                hold(x, v, u, p).unwrap_or(u)
+            };
+            let st = step(VehicleState { s: 0.0, v, a: 0.0 }, u, p.tick_s, p);
+            x -= st.s;
+            v = st.v;
+            // judged at the moment k + 1 from the beacon at `stamp`, which
+            // showed it at rest before its line
+            let proof = Seen {
+                line_m: 0.0,
+                exit_m: 1.0,
+                s: -1.0,
+                v: 0.0,
+                ticks: i as u64 + 1,
+                bound: Some(Bound { colour, stamp }),
+                queue: None,
+            };
+            if proof.proven_by_turn(turns, p) {
+                prop_assert!(stoppable(x, v, p), "k={k} x={x} v={v}");
+            }
+        }
+        Ok(())
+    }
+
+    #[test]
     fn a_queue_behind_a_leader_bound_for_elsewhere_is_proven_behind_it() {
         let p = Params::default();
         let turns = Turns::with_colours(2);
@@ -610,29 +723,39 @@ mod tests {
             wants in prop::collection::vec(-6.0f64..3.5, 1..120),
         ) {
             let p = Params::default();
-            let turns = Turns::with_colours(3);
-            let (mut x, mut v) = (x, 0.0);
-            for (i, &u) in wants.iter().enumerate() {
-                let k = stamp + i as u64;
-                // the vehicle's own rule at decision tick k
-                let u = if turns.in_turn(k, colour) {
-                    u
-                } else {
-                    hold(x, v, u, &p).unwrap_or(u)
-                };
-                let st = step(VehicleState { s: 0.0, v, a: 0.0 }, u, p.tick_s, &p);
-                x -= st.s;
-                v = st.v;
-                // judged at the moment k + 1 from the beacon at `stamp`,
-                // which showed it at rest before its line
-                let proof = Seen {
-                    line_m: 0.0, exit_m: 1.0, s: -1.0, v: 0.0,
-                    ticks: i as u64 + 1,
-                    bound: Some(Bound { colour, stamp }),
-                    queue: None,
-                };
-                if proof.proven_by_turn(&turns, &p) {
-                    prop_assert!(stoppable(x, v, &p), "k={k} x={x} v={v}");
+            turn_proof_holds((x, 0.0), stamp, colour, &wants, &Turns::with_colours(3), &p)?;
+        }
+
+        /// The same for a vehicle left at rest within the stop margin of
+        /// its line, creeping below [`REST_MPS`].
+        #[test]
+        fn proven_by_turn_is_sound_at_rest_within_the_margin(
+            x in 1e-6f64..STOP_MARGIN_M,
+            v in 0.0f64..REST_MPS,
+            stamp in 0u64..300,
+            colour in 0usize..3,
+            wants in prop::collection::vec(-6.0f64..3.5, 1..120),
+        ) {
+            let p = Params::default();
+            prop_assume!(stoppable(x, v, &p));
+            turn_proof_holds((x, v), stamp, colour, &wants, &Turns::with_colours(3), &p)?;
+        }
+
+        /// Stoppability is monotone: further back or slower, still
+        /// stoppable.
+        #[test]
+        fn stoppable_is_monotone(
+            x in -1.0f64..3.0,
+            v in 0.0f64..2.0,
+            tiny in 0.0f64..(2.0 * REST_MPS),
+            dx in 0.0f64..1.0,
+            slower in 0.0f64..1.0,
+        ) {
+            let p = Params::default();
+            for v in [v, tiny] {
+                if stoppable(x, v, &p) {
+                    prop_assert!(stoppable(x + dx, v, &p));
+                    prop_assert!(stoppable(x, v * slower, &p));
                 }
             }
         }
@@ -651,6 +774,28 @@ mod tests {
                 v = st.v;
                 prop_assert!(stoppable(x, v, &p), "x={x} v={v}");
             }
+        }
+
+        /// Held at rest within the margin, a vehicle stays stoppable and
+        /// creeps less than `2·v·dt` in all, whatever it would rather do.
+        #[test]
+        fn hold_at_rest_within_the_margin_does_not_creep(
+            x in 1e-6f64..STOP_MARGIN_M,
+            v in 0.0f64..REST_MPS,
+            u in -6.0f64..3.5,
+        ) {
+            let p = Params::default();
+            prop_assume!(stoppable(x, v, &p));
+            let (x0, mut x, mut v) = (x, x, v);
+            let bound = 2.0 * v * p.tick_s;
+            for _ in 0..1000 {
+                let a = hold(x, v, u, &p).unwrap();
+                let st = step(VehicleState { s: 0.0, v, a: 0.0 }, a, p.tick_s, &p);
+                x -= st.s;
+                v = st.v;
+                prop_assert!(stoppable(x, v, &p), "x={x} v={v}");
+            }
+            prop_assert!(x0 - x <= bound + 1e-12, "crept {} m", x0 - x);
         }
 
         /// The soundness the rule rests on: a vehicle proven stoppable
