@@ -88,11 +88,9 @@ pub fn stoppable(x: f64, v: f64, p: &Params) -> bool {
     with_margin(x, v, p) || at_rest_before(x, v, REST_MPS, p)
 }
 
-/// [`stoppable`] with the margin for every vehicle that moves at all.
+/// Whether a vehicle can stop [`STOP_MARGIN_M`] before the zone entry:
+/// what every vehicle not at rest must keep.
 fn with_margin(x: f64, v: f64, p: &Params) -> bool {
-    if v <= 0.0 {
-        return x > 0.0;
-    }
     x - STOP_MARGIN_M > 0.0 && v * v / (2.0 * p.b_max_mps2) < x - STOP_MARGIN_M
 }
 
