@@ -29,7 +29,7 @@ use zenoh::Session;
 use crate::announcements::Announcements;
 use crate::bus::{self, bus, publish, Sent, Watched};
 use crate::chain::{next_chain, ordered_plan};
-use crate::sense::Sensor;
+use crate::sense::{Known, Sensor};
 use crate::{guard, record, reserve, usage, AgentConfig, AgentError};
 
 /// The plan being tracked, anchored where and when it was made.
@@ -324,9 +324,39 @@ pub async fn run(
         // the slack it gives each: its own private ξ, the population's mean
         // for the others, and the impatience all compute alike
         let slack = |xi: f64, entered_at: f64| drivers.slack(xi, entered_at, t0);
+        // 2. decide at the next zone not yet left and at the zones chained
+        // to it
+        let (next, chain) = next_chain(&my_zones, odom.s, odom.v, &p);
+        // Vehicles held by their turn: one bound at its line, out of its
+        // turn until after this one could be through its next zones, and
+        // the vehicles of its route queued behind it, cannot come first
+        // there. An order that put them first would wait for a vehicle
+        // that may not go: with turns of 50 s, two roads stood still for
+        // 34 s (cross-paper, seed 2, delay 5, jitter 10), the head of one
+        // first in the other's order and waiting for its turn. Left out of
+        // the snapshot, they do not couple; the shield still proves them
+        // (by their turn) before this vehicle may give up its chance to
+        // stop. The bound vehicle itself sees its own state and is never
+        // left out of its own snapshot.
+        let through = chain
+            .last()
+            .map(|z| k + guard::ticks_to_drive(z.member.exit + p.length_m - odom.s, odom.v, &p));
+        let barred: Vec<(usize, f64)> = known
+            .iter()
+            .filter(|kn| kn.beacon.id != me)
+            .filter(|kn| {
+                through.is_some_and(|th| guard.barred_until(kn, k).is_some_and(|until| until > th))
+            })
+            .map(|kn| (kn.beacon.route as usize, kn.beacon.entered_at))
+            .collect();
+        let held_by_turn = |kn: &Known| {
+            barred.iter().any(|&(route, entered)| {
+                kn.beacon.route as usize == route && kn.beacon.entered_at >= entered
+            })
+        };
         let mut snapshot: Vec<Observed> = known
             .iter()
-            .filter(|kn| kn.age <= CONSENSUS_MAX_AGE)
+            .filter(|kn| kn.age <= CONSENSUS_MAX_AGE && !held_by_turn(kn))
             .map(|kn| Observed {
                 id: kn.beacon.id.clone(),
                 route: kn.beacon.route as usize,
@@ -358,9 +388,6 @@ pub async fn run(
         let have_self = own_last.as_ref().is_some_and(|b| b.k + 1 == k);
         // a standoff of staleness has lasted: creep up to be bound
         let to_bind = stale_for >= STALE_TICKS;
-        // 2. decide at the next zone not yet left and at the zones chained
-        // to it
-        let (next, chain) = next_chain(&my_zones, odom.s, odom.v, &p);
         // The decision at a zone, from this tick's snapshot; the runner-up
         // is for the audit alone (it never decides), computed below only
         // for the lines written.

@@ -123,6 +123,31 @@ impl Shield<'_> {
         })
     }
 
+    /// The first tick at which `kn` may pass its next stop line, when its
+    /// beacons show it bound by its turn there and no tick of its turn
+    /// lies between their stamp and the moment `k + lag`: bound, it is
+    /// still before that line, and it gives up its chance to stop there
+    /// no sooner than its next turn ([`Turns::next_start`]). `None` when it
+    /// is not bound, or may go in its turn now or has since the stamp.
+    pub fn barred_until(&self, kn: &Known, k: u64) -> Option<u64> {
+        let route = kn.beacon.route as usize;
+        let zones = self.road.zones_on(route);
+        let (s, stamp) = (kn.beacon.s, kn.beacon.k);
+        let line = next_line(zones, s)?;
+        if stamp < kn.still_since + BIND_TICKS || !in_band(line, s) {
+            return None;
+        }
+        let mut colours = zones
+            .iter()
+            .filter(|z| (z.member.line - line).abs() < 1e-9)
+            .map(|z| self.turns.colour(z.zone, z.member.class));
+        let colour = colours.next()?;
+        if colours.any(|c| c != colour) || self.turns.any_turn(stamp, k + self.lag, colour) {
+            return None;
+        }
+        Some(self.turns.next_start(k + self.lag, colour))
+    }
+
     /// The command `u` bounded by the shield at every zone in `ahead`:
     /// the vehicle gives up its last chance to stop before a zone's line
     /// only when every vehicle of another class there is proven out or
@@ -210,6 +235,26 @@ impl Shield<'_> {
         }
         Shielded { u, holds, stale }
     }
+}
+
+/// About how many ticks a vehicle at `v` m/s needs to drive `d` m, gaining
+/// speed gently (at the 1.5 m/s² of its recovery after a zone) up to the
+/// crossing speed, or keeping a faster one: what a plan from rest at its
+/// line takes to clear a zone. An estimate for liveness, never for safety.
+pub fn ticks_to_drive(d: f64, v: f64, p: &Params) -> u64 {
+    if d <= 0.0 {
+        return 0;
+    }
+    let a = 1.5;
+    let vt = v.max(p.v_cross_mps);
+    let t1 = (vt - v) / a;
+    let d1 = 0.5 * (v + vt) * t1;
+    let t = if d1 >= d {
+        (-v + (v * v + 2.0 * a * d).sqrt()) / a
+    } else {
+        t1 + (d - d1) / vt
+    };
+    (t / p.tick_s).ceil() as u64
 }
 
 /// The largest acceleration `≤ u` (m/s²) that keeps this vehicle able to

@@ -80,11 +80,21 @@ pub const BIND_BAND_M: f64 = 0.45;
 /// rest: inside [`BIND_BAND_M`], and still stoppable.
 pub const BIND_MARK_M: f64 = 0.3;
 
-/// Ticks of one block of the turn cycle: 4 s. A bound vehicle can be proven
-/// by a beacon stamped in its own block's gap only if that beacon reaches
-/// the other within the other's block, so this bounds the staleness the
-/// rule resolves (the goal is 20 ticks of delay plus 10 of jitter).
-pub const TURN_TICKS: u64 = 40;
+/// Ticks of one block of the turn cycle: 50 s. A bound vehicle can be
+/// proven by a beacon stamped in its own block's gap only if that beacon
+/// reaches the other within the other's block, so this bounds the
+/// staleness the rule resolves (the goal is 20 ticks of delay plus 10 of
+/// jitter). It also sets what each handover costs: under staleness a turn
+/// passes only once the road that crossed last is seen out and the other
+/// road's new head has waited and been bound (8–15 s at a delay of 1 s),
+/// and a block carries its road's queue for the rest. With 4 s blocks
+/// that cost outlasted the block: at `--drop 0.5 --delay 10 --jitter 5
+/// --reorder 0.2` on cross-paper one road got one vehicle out per cycle
+/// and the other none for 230 s, and 51–66 of the 70–88 vehicles of seeds
+/// 1–5 left; with 50 s blocks all of them do (`BENCHMARKS.md`, "Turns of
+/// 50 s"). A vehicle is bound only after a standoff of staleness, so clean
+/// runs never wait for a turn.
+pub const TURN_TICKS: u64 = 500;
 
 /// The colours of a road's (zone, class) pairs and the turn cycle.
 #[derive(Clone, Debug, PartialEq)]
@@ -192,6 +202,14 @@ impl Turns {
         (k / TURN_TICKS) % self.colours as u64 == colour as u64
     }
 
+    /// The first tick after `k` at which a turn of `colour` begins.
+    pub fn next_start(&self, k: u64, colour: usize) -> u64 {
+        let n = self.colours as u64;
+        let colour = colour as u64 % n;
+        let b = k / TURN_TICKS + 1;
+        (b + (colour + n - b % n) % n) * TURN_TICKS
+    }
+
     /// Whether any tick of `[from, to]` is in the turn of `colour`.
     pub fn any_turn(&self, from: u64, to: u64, colour: usize) -> bool {
         if to < from {
@@ -283,6 +301,23 @@ mod tests {
         assert!(!t.any_turn(TURN_TICKS, 2 * TURN_TICKS - 1, 0));
         assert!(t.any_turn(TURN_TICKS, 2 * TURN_TICKS, 0));
         assert!(!t.any_turn(5, 4, 0), "an empty range has no turn");
+    }
+
+    #[test]
+    fn the_next_start_of_a_turn_is_the_first_block_of_its_colour_after_the_tick() {
+        for n in 1..=5usize {
+            let t = Turns::with_colours(n);
+            for k in (0..(2 * n as u64 + 1) * TURN_TICKS).step_by(7) {
+                for c in 0..n {
+                    let next = t.next_start(k, c);
+                    assert!(next > k && next % TURN_TICKS == 0, "{n} {k} {c}: {next}");
+                    assert!(t.in_turn(next, c), "{n} {k} {c}: {next}");
+                    let earlier = (k / TURN_TICKS + 1..next / TURN_TICKS)
+                        .any(|b| t.in_turn(b * TURN_TICKS, c));
+                    assert!(!earlier, "{n} {k} {c}: a block of its colour before {next}");
+                }
+            }
+        }
     }
 
     #[test]
