@@ -351,7 +351,6 @@ pub fn hold(x: f64, v: f64, u: f64, p: &Params) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::turns::TURN_TICKS;
     use proptest::prelude::*;
 
     /// Where a vehicle `x` m before its line at `v` m/s, held back every
@@ -459,7 +458,7 @@ mod tests {
             exit_m: 30.0,
             s: 18.0,
             v: 0.0,
-            ticks: TURN_TICKS - 3,
+            ticks: turns.block() - 3,
             bound: Some(Bound {
                 colour: 1,
                 stamp: 2,
@@ -471,7 +470,7 @@ mod tests {
         assert!(may_commit(&[j], false, &turns, &p));
         // its turn came in between: it may have gone
         let later = Seen {
-            ticks: TURN_TICKS - 2,
+            ticks: turns.block() - 2,
             ..j
         };
         assert!(!later.proven_by_turn(&turns, &p));
@@ -523,19 +522,18 @@ mod tests {
         // as `v0453` stood in `scenarios/grid.toml` (seed 1, from 326 s):
         // bound 0.15 m before its line, its speed left at 3·10⁻⁹ m/s by
         // the hold that stopped it; beacon two ticks old, outside its turn
+        // (stamped in the turn of colour 2)
+        let stamp = turns.next_start(0, 2) + 99;
         let bound = Seen {
             line_m: 153.45,
             exit_m: 163.05,
             s: 153.300_016_540_321_42,
             v: 2.887_619_585_950_635_4e-9,
             ticks: 2,
-            bound: Some(Bound {
-                colour: 1,
-                stamp: 3299,
-            }),
+            bound: Some(Bound { colour: 1, stamp }),
             queue: Some((67, 233.45)),
         };
-        assert!(!turns.any_turn(3299, 3301, 1));
+        assert!(!turns.any_turn(stamp, stamp + 2, 1));
         assert!(bound.proven_by_turn(&turns, &p));
         assert!(may_commit(&[bound], false, &turns, &p));
         // not from the beacon alone: flat out it could reach its line

@@ -25,7 +25,8 @@
 //! zones of that line only at ticks of its *turn*. Turns come from the
 //! world's clock, the one thing every process knows alike (ticks are never
 //! lost, delayed or forged by the fault model): the tick axis is cut into
-//! blocks of [`TURN_TICKS`], and block `b` belongs to colour
+//! blocks ([`Turns::block`]: a cycle of [`TURN_CYCLE_TICKS`] shared among
+//! the colours), and block `b` belongs to colour
 //! `b mod colours`. Each (zone, class) of the road has a colour, chosen once
 //! from the geometry so that the classes of one zone differ and the zones
 //! of one stop line (a chain) agree ([`Turns::new`]).
@@ -47,10 +48,10 @@
 //! in the turn of `i`, once a beacon of `j` stamped after `j`'s last turn
 //! has reached `i`, `i` proves `j` and goes; `j` sees `i` out later and
 //! goes in its own turn. That needs a beacon younger than the turn itself,
-//! so a delay of up to about [`TURN_TICKS`] ticks; lost beacons only wait
+//! so a delay of up to about a block; lost beacons only wait
 //! for the next turn. A vehicle that is not bound is not restricted, so
 //! the rule costs nothing where beacons are fresh and nobody waits, and
-//! at most a turn's wait (a cycle of `colours · TURN_TICKS`) to a vehicle
+//! at most a turn's wait (less than a cycle) to a vehicle
 //! that has waited at its line.
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -80,27 +81,40 @@ pub const BIND_BAND_M: f64 = 0.45;
 /// rest: inside [`BIND_BAND_M`], and still stoppable.
 pub const BIND_MARK_M: f64 = 0.3;
 
-/// Ticks of one block of the turn cycle: 50 s. A bound vehicle can be
-/// proven by a beacon stamped in its own block's gap only if that beacon
-/// reaches the other within the other's block, so this bounds the
-/// staleness the rule resolves (the goal is 20 ticks of delay plus 10 of
-/// jitter). It also sets what each handover costs: under staleness a turn
-/// passes only once the road that crossed last is seen out and the other
-/// road's new head has waited and been bound (8–15 s at a delay of 1 s),
-/// and a block carries its road's queue for the rest. With 4 s blocks
-/// that cost outlasted the block: at `--drop 0.5 --delay 10 --jitter 5
-/// --reorder 0.2` on cross-paper one road got one vehicle out per cycle
-/// and the other none for 230 s, and 51–66 of the 70–88 vehicles of seeds
-/// 1–5 left; with 50 s blocks all of them do (`BENCHMARKS.md`, "Turns of
-/// 50 s"). A vehicle is bound only after a standoff of staleness, so clean
-/// runs never wait for a turn.
-pub const TURN_TICKS: u64 = 500;
+/// Ticks of one turn cycle: 100 s, shared out in equal blocks among the
+/// road's colours ([`Turns::block`]: 50 s each on a cross, 20 s on the
+/// five colours of `b3d/jnc02`). A bound vehicle can be proven by a beacon
+/// stamped in its own block's gap only if that beacon reaches the other
+/// within the other's block, so the block bounds the staleness the rule
+/// resolves (the goal is 20 ticks of delay plus 10 of jitter). It also
+/// sets what each handover costs: under staleness a turn passes only once
+/// the road that crossed last is seen out and the other road's new head
+/// has waited and been bound (8–15 s at a delay of 1 s), and a block
+/// carries its road's queue for the rest. With 4 s blocks that cost
+/// outlasted the block: at `--drop 0.5 --delay 10 --jitter 5 --reorder
+/// 0.2` on cross-paper one road got one vehicle out per cycle and the
+/// other none for 230 s, and 51–66 of the 70–88 vehicles of seeds 1–5
+/// left; with 50 s blocks all of them do (`BENCHMARKS.md`, "Turns of
+/// 50 s"). The price is a bound vehicle's wait, up to `colours − 1`
+/// blocks, so the cycle, not the block, is fixed: 50 s blocks on the five
+/// colours of `jnc02` left bound vehicles standing for minutes. A vehicle
+/// is bound only after a standoff, so runs with fresh beacons rarely wait
+/// for a turn.
+pub const TURN_CYCLE_TICKS: u64 = 1000;
+
+/// The shortest block (ticks), however many colours: 4 s.
+pub const MIN_TURN_TICKS: u64 = 40;
 
 /// The colours of a road's (zone, class) pairs and the turn cycle.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Turns {
     colour: BTreeMap<(usize, usize), usize>,
     colours: usize,
+}
+
+/// Ticks of one block of a cycle of `colours`.
+fn block_of(colours: usize) -> u64 {
+    (TURN_CYCLE_TICKS / colours.max(1) as u64).max(MIN_TURN_TICKS)
 }
 
 /// Union–find over node indices.
@@ -197,17 +211,23 @@ impl Turns {
         self.colours
     }
 
+    /// Ticks of one block: [`TURN_CYCLE_TICKS`] shared among the colours,
+    /// at least [`MIN_TURN_TICKS`].
+    pub fn block(&self) -> u64 {
+        block_of(self.colours)
+    }
+
     /// Whether tick `k` is in the turn of `colour`.
     pub fn in_turn(&self, k: u64, colour: usize) -> bool {
-        (k / TURN_TICKS) % self.colours as u64 == colour as u64
+        (k / self.block()) % self.colours as u64 == colour as u64
     }
 
     /// The first tick after `k` at which a turn of `colour` begins.
     pub fn next_start(&self, k: u64, colour: usize) -> u64 {
         let n = self.colours as u64;
         let colour = colour as u64 % n;
-        let b = k / TURN_TICKS + 1;
-        (b + (colour + n - b % n) % n) * TURN_TICKS
+        let b = k / self.block() + 1;
+        (b + (colour + n - b % n) % n) * self.block()
     }
 
     /// Whether any tick of `[from, to]` is in the turn of `colour`.
@@ -216,10 +236,11 @@ impl Turns {
             return false;
         }
         let n = self.colours as u64;
-        if (to / TURN_TICKS) - (from / TURN_TICKS) + 1 >= n {
+        let block = self.block();
+        if (to / block) - (from / block) + 1 >= n {
             return true;
         }
-        (from / TURN_TICKS..=to / TURN_TICKS).any(|b| b % n == colour as u64)
+        (from / block..=to / block).any(|b| b % n == colour as u64)
     }
 }
 
@@ -295,11 +316,13 @@ mod tests {
         let cs: BTreeSet<usize> = pt.members.iter().map(|m| t.colour(0, m.class)).collect();
         assert_eq!(cs.len(), 2, "{t:?}");
         // blocks alternate
+        let b = t.block();
+        assert_eq!(b, TURN_CYCLE_TICKS / 2, "two colours share the cycle");
         assert!(t.in_turn(0, 0) && !t.in_turn(0, 1));
-        assert!(t.in_turn(TURN_TICKS, 1) && !t.in_turn(TURN_TICKS, 0));
-        assert!(t.in_turn(2 * TURN_TICKS + 3, 0));
-        assert!(!t.any_turn(TURN_TICKS, 2 * TURN_TICKS - 1, 0));
-        assert!(t.any_turn(TURN_TICKS, 2 * TURN_TICKS, 0));
+        assert!(t.in_turn(b, 1) && !t.in_turn(b, 0));
+        assert!(t.in_turn(2 * b + 3, 0));
+        assert!(!t.any_turn(b, 2 * b - 1, 0));
+        assert!(t.any_turn(b, 2 * b, 0));
         assert!(!t.any_turn(5, 4, 0), "an empty range has no turn");
     }
 
@@ -307,13 +330,14 @@ mod tests {
     fn the_next_start_of_a_turn_is_the_first_block_of_its_colour_after_the_tick() {
         for n in 1..=5usize {
             let t = Turns::with_colours(n);
-            for k in (0..(2 * n as u64 + 1) * TURN_TICKS).step_by(7) {
+            let block = t.block();
+            assert!(block * n as u64 <= TURN_CYCLE_TICKS && block >= MIN_TURN_TICKS);
+            for k in (0..(2 * n as u64 + 1) * block).step_by(7) {
                 for c in 0..n {
                     let next = t.next_start(k, c);
-                    assert!(next > k && next % TURN_TICKS == 0, "{n} {k} {c}: {next}");
+                    assert!(next > k && next % block == 0, "{n} {k} {c}: {next}");
                     assert!(t.in_turn(next, c), "{n} {k} {c}: {next}");
-                    let earlier = (k / TURN_TICKS + 1..next / TURN_TICKS)
-                        .any(|b| t.in_turn(b * TURN_TICKS, c));
+                    let earlier = (k / block + 1..next / block).any(|b| t.in_turn(b * block, c));
                     assert!(!earlier, "{n} {k} {c}: a block of its colour before {next}");
                 }
             }
