@@ -491,3 +491,43 @@ fn bad_fault_flags_exit_2_naming_the_flag() {
         assert!(stderr.contains(needle), "{flags:?}: {stderr}");
     }
 }
+
+#[test]
+fn the_issues_stale_setting_lets_every_vehicle_of_the_paper_scenario_out() {
+    // Issue 11's own setting: half the beacons lost, the rest 10 ticks
+    // late with up to 5 of jitter, a fifth reordered. With 4 s turns one
+    // road kept the junction and 15 of 81 vehicles were still queued at
+    // the end (saturated); with a cycle of 100 s every vehicle leaves.
+    let dir = scratch("stale-setting");
+    let d = dir.to_str().unwrap().to_owned();
+    let out = etiquette(
+        &[
+            "run",
+            "scenarios/cross-paper.toml",
+            "--seed",
+            "3",
+            "--drop",
+            "0.5",
+            "--delay",
+            "10",
+            "--jitter",
+            "5",
+            "--reorder",
+            "0.2",
+            "--out",
+            &d,
+        ],
+        RUN_DEADLINE,
+    );
+    let s = summary(&dir);
+    assert!(leftovers(&d).is_empty(), "processes outlived the run");
+    let code = match s["outcome"].as_str() {
+        Some("ok") => 0,
+        Some("disagreed") => 6,
+        other => panic!("outcome {other:?}: {s}"),
+    };
+    assert_eq!(out.status.code(), Some(code), "{s}");
+    assert_eq!(s["violations"], 0, "{s}");
+    assert_eq!(s["completed"], s["vehicles"], "every vehicle leaves: {s}");
+    assert_eq!(s["deadlocks"], 0, "{s}");
+}
