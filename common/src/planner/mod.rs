@@ -328,6 +328,13 @@ impl Planner {
             return (t_req <= TOL).then(|| in_zone_plan(x, v0, occ, p));
         }
         let (v_lo, v_hi, t_start, horizon) = (self.v_lo, self.v_hi, self.t_start, self.horizon);
+        // No entry at an unbounded (or undefined) time: a free time that
+        // never comes (a speed of 1e-12 m/s braked towards a leader that
+        // enters at rest) once ran this grid from i64::MAX, wrapped, for
+        // good — a property test hung on it.
+        if !(t_start.is_finite() && horizon.is_finite()) {
+            return None;
+        }
         let q = p.entry_time_quantum_s;
         // Candidates: T_free itself when the order does not delay the vehicle,
         // then the grid points k·q after max(T_free, T_req), by integer index so
@@ -387,7 +394,7 @@ impl Planner {
                 }
             }
             if t >= k as f64 * q {
-                k += 1;
+                k = k.checked_add(1)?;
             }
             t = k as f64 * q;
         }

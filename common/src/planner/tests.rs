@@ -327,3 +327,22 @@ proptest! {
         }
     }
 }
+
+/// At rest behind a leader that enters at rest, the free time never comes
+/// (`x / 0`): no plan, at once. This search once ran its grid from
+/// `i64::MAX`, wrapped, and did not end (a property test hung on it).
+#[test]
+fn no_free_time_means_no_plan_not_a_search_for_ever() {
+    let params = p();
+    let a = Approach {
+        entry_m: 10.0,
+        speed_mps: 0.0,
+    };
+    let mut pl = Planner::new(&a, None, &params);
+    pl.v_lo = 0.0;
+    pl.v_hi = 0.0;
+    pl.t_start = f64::INFINITY;
+    pl.horizon = f64::INFINITY;
+    assert!(pl.search(5.0, Search::Every).is_none());
+    assert!(pl.search(f64::INFINITY, Search::Bisect).is_none());
+}
