@@ -154,7 +154,7 @@ pub fn main_entry() -> ExitCode {
                     // Like the report, the MCAP file is a view of the
                     // record: failing to write it is said, the verdict stands.
                     if let Some(path) = mcap {
-                        match crate::report::RunRecord::read(&out.run_dir)
+                        match crate::report::RunRecord::read_with_faults(&out.run_dir)
                             .and_then(|rec| crate::mcap_export::write_mcap(&rec, &path))
                         {
                             Ok(()) => sayln!("mcap: {}", path.display()),

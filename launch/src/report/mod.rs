@@ -458,7 +458,11 @@ pub fn report_dir(dir: &Path, mcap: Option<&Path>) -> Result<Written, ReportErro
             dir.display()
         )));
     }
-    let rec = RunRecord::read(dir)?;
+    let rec = if mcap.is_some() {
+        RunRecord::read_with_faults(dir)?
+    } else {
+        RunRecord::read(dir)?
+    };
     let page = write_page(&rec)?;
     let mcap = match mcap {
         Some(path) => {

@@ -81,7 +81,8 @@ pub struct RunRecord {
     pub summary: Map<String, Value>,
     /// `trajectories.csv`, in file order (by tick, then vehicle).
     pub samples: Vec<Sample>,
-    /// `events.jsonl`, in file order.
+    /// `events.jsonl`, in file order; without its fault records unless read
+    /// by [`RunRecord::read_with_faults`].
     pub events: Vec<Event>,
     /// `agents/<id>.jsonl`: each agent's decisions, by vehicle id (empty
     /// when the directory is absent).
@@ -153,13 +154,18 @@ pub(crate) fn read_jsonl(path: &Path) -> Result<Vec<NumberedObject>, ReportError
         if line.trim().is_empty() {
             continue;
         }
-        match serde_json::from_str::<Value>(line) {
-            Ok(Value::Object(o)) => out.push((i + 1, o)),
-            Ok(_) => return Err(malformed(path, Some(i + 1), "not a JSON object")),
-            Err(e) => return Err(malformed(path, Some(i + 1), e.to_string())),
-        }
+        out.push((i + 1, object_line(path, i + 1, line)?));
     }
     Ok(out)
+}
+
+/// Line `n` of `path` as a JSON object.
+fn object_line(path: &Path, n: usize, line: &str) -> Result<Map<String, Value>, ReportError> {
+    match serde_json::from_str::<Value>(line) {
+        Ok(Value::Object(o)) => Ok(o),
+        Ok(_) => Err(malformed(path, Some(n), "not a JSON object")),
+        Err(e) => Err(malformed(path, Some(n), e.to_string())),
+    }
 }
 
 fn read_json_object(path: &Path) -> Result<Map<String, Value>, ReportError> {
@@ -261,8 +267,22 @@ pub(crate) fn parse_trajectories(text: &str, path: &Path) -> Result<Vec<Sample>,
 }
 
 /// Parses the events of `events.jsonl`; every line needs `event` and `t`.
-fn parse_events(path: &Path) -> Result<Vec<Event>, ReportError> {
-    read_jsonl(path)?
+/// Fault records (one per faulty message, hundreds of thousands in a faulty
+/// run) are only checked to be JSON unless `with_faults`.
+fn parse_events(path: &Path, with_faults: bool) -> Result<Vec<Event>, ReportError> {
+    let text = read_text(path)?;
+    let mut lines = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let head = crate::summary::Head::of(line)
+            .map_err(|e| malformed(path, Some(i + 1), e.to_string()))?;
+        if with_faults || !head.is_fault() {
+            lines.push((i + 1, object_line(path, i + 1, line)?));
+        }
+    }
+    lines
         .into_iter()
         .map(|(line, body)| {
             let kind = body
@@ -281,8 +301,19 @@ fn parse_events(path: &Path) -> Result<Vec<Event>, ReportError> {
 }
 
 impl RunRecord {
-    /// Reads the run directory `dir`. Every file but `agents/` is required.
+    /// Reads the run directory `dir` but the fault records of its events,
+    /// which the page does not show. Every file but `agents/` is required.
     pub fn read(dir: &Path) -> Result<Self, ReportError> {
+        Self::read_with(dir, false)
+    }
+
+    /// Reads the run directory `dir`, every event included (for a lossless
+    /// export such as MCAP).
+    pub fn read_with_faults(dir: &Path) -> Result<Self, ReportError> {
+        Self::read_with(dir, true)
+    }
+
+    fn read_with(dir: &Path, with_faults: bool) -> Result<Self, ReportError> {
         if !dir.is_dir() {
             return Err(ReportError::Read {
                 path: dir.to_owned(),
@@ -307,7 +338,7 @@ impl RunRecord {
                 ),
             ));
         }
-        let events = parse_events(&dir.join("events.jsonl"))?;
+        let events = parse_events(&dir.join("events.jsonl"), with_faults)?;
         let mut decisions = BTreeMap::new();
         let agents = dir.join("agents");
         if agents.is_dir() {

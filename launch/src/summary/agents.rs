@@ -3,10 +3,12 @@
 //! over the run (with the reservation managers' traffic).
 
 use std::collections::BTreeMap;
+use std::io::Write;
 use std::path::Path;
 
 use serde_json::{json, Value};
 
+use super::lines::Head;
 use super::read_jsonl;
 
 /// An agent's decision audit, `agents/<id>.jsonl` (not its fault record;
@@ -114,11 +116,14 @@ pub fn merge_agent_records(run_dir: &Path) -> Result<AgentCounts, String> {
     };
     let mut files: Vec<_> = rd.filter_map(Result::ok).map(|e| e.path()).collect();
     files.sort();
-    let mut faults: Vec<Value> = Vec::new();
+    // Every fault file's text, whole: its lines are merged by tick as
+    // slices of it (a faulty run has hundreds of thousands of them).
+    let mut fault_texts: Vec<(&Path, String)> = Vec::new();
     for f in &files {
         let name = f.file_name().and_then(|n| n.to_str()).unwrap_or("");
         if name.ends_with(".faults.jsonl") {
-            faults.extend(read_jsonl(f)?);
+            let text = std::fs::read_to_string(f).map_err(|e| format!("{}: {e}", f.display()))?;
+            fault_texts.push((f, text));
         } else if name.ends_with(".counts.json") {
             let v: Value = serde_json::from_slice(
                 &std::fs::read(f).map_err(|e| format!("{}: {e}", f.display()))?,
@@ -198,20 +203,34 @@ pub fn merge_agent_records(run_dir: &Path) -> Result<AgentCounts, String> {
             add_sent(&mut out.sent, &v);
         }
     }
-    out.faults = faults
-        .iter()
-        .filter(|e| e.get("event").and_then(Value::as_str) == Some("fault"))
-        .count() as u64;
-    if !faults.is_empty() {
-        faults.sort_by_key(|e| e.get("k").and_then(Value::as_u64).unwrap_or(0));
-        let path = run_dir.join("events.jsonl");
-        let mut text =
-            std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-        for e in &faults {
-            text.push_str(&e.to_string());
-            text.push('\n');
+    // (tick, line) of every fault record, each line as its agent wrote it
+    let mut faults: Vec<(u64, &str)> = Vec::new();
+    for (f, text) in &fault_texts {
+        for (i, line) in text
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| !l.trim().is_empty())
+        {
+            let head =
+                Head::of(line).map_err(|e| format!("{} line {}: {e}", f.display(), i + 1))?;
+            out.faults += u64::from(head.is_fault());
+            faults.push((head.k.unwrap_or(0), line));
         }
-        std::fs::write(&path, text).map_err(|e| format!("{}: {e}", path.display()))?;
+    }
+    if !faults.is_empty() {
+        // stable: records of one tick stay in agent order
+        faults.sort_by_key(|(k, _)| *k);
+        let path = run_dir.join("events.jsonl");
+        let failed = |e: std::io::Error| format!("{}: {e}", path.display());
+        let file = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&path)
+            .map_err(failed)?;
+        let mut w = std::io::BufWriter::new(file);
+        for (_, line) in &faults {
+            writeln!(w, "{line}").map_err(failed)?;
+        }
+        w.flush().map_err(failed)?;
     }
     for f in files.iter().filter(|f| {
         f.file_name()
@@ -254,4 +273,61 @@ pub(super) fn decision_times(counts: &AgentCounts) -> Vec<(String, Value)> {
         ));
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fault_records_are_merged_by_tick_as_written_and_counted_once() {
+        let run = std::env::temp_dir().join(format!("etq-merge-{}", std::process::id()));
+        let agents = run.join("agents");
+        std::fs::create_dir_all(&agents).unwrap();
+        std::fs::write(
+            run.join("events.jsonl"),
+            "{\"event\":\"spawn\",\"k\":1,\"t\":0.1}\n",
+        )
+        .unwrap();
+        // a's records at ticks 2 and 5, b's at 2, 3 and a shield hold at 4;
+        // the float is kept as written (a JSON round trip would print 1.4)
+        std::fs::write(
+            agents.join("a.faults.jsonl"),
+            "{\"event\":\"fault\",\"k\":2,\"who\":\"a1\"}\n{\"event\":\"fault\",\"k\":5,\"t\":1.4000000000000001}\n",
+        )
+        .unwrap();
+        std::fs::write(
+            agents.join("b.faults.jsonl"),
+            "{\"event\":\"fault\",\"k\":2,\"who\":\"b1\"}\n\n{\"event\":\"fault\",\"k\":3}\n{\"event\":\"shield\",\"k\":4}\n",
+        )
+        .unwrap();
+        let counts = merge_agent_records(&run).unwrap();
+        assert_eq!(counts.faults, 4, "the shield line is merged, not counted");
+        let text = std::fs::read_to_string(run.join("events.jsonl")).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(
+            lines,
+            [
+                "{\"event\":\"spawn\",\"k\":1,\"t\":0.1}",
+                "{\"event\":\"fault\",\"k\":2,\"who\":\"a1\"}",
+                "{\"event\":\"fault\",\"k\":2,\"who\":\"b1\"}",
+                "{\"event\":\"fault\",\"k\":3}",
+                "{\"event\":\"shield\",\"k\":4}",
+                "{\"event\":\"fault\",\"k\":5,\"t\":1.4000000000000001}",
+            ]
+        );
+        assert!(!agents.join("a.faults.jsonl").exists());
+        // once: a second merge finds nothing more to move
+        assert_eq!(merge_agent_records(&run).unwrap().faults, 0);
+        assert_eq!(
+            std::fs::read_to_string(run.join("events.jsonl")).unwrap(),
+            text
+        );
+
+        // a broken record is an error naming its file and line
+        std::fs::write(agents.join("c.faults.jsonl"), "{\"k\":1}\n{\"k\":\n").unwrap();
+        let e = merge_agent_records(&run).unwrap_err();
+        assert!(e.contains("c.faults.jsonl line 2"), "{e}");
+        std::fs::remove_dir_all(&run).unwrap();
+    }
 }

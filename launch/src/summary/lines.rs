@@ -1,0 +1,112 @@
+//! `events.jsonl` read line by line, without building what nobody reads.
+//!
+//! A faulty run writes one `fault` record per message it delayed, dropped
+//! or duplicated: `b3d/jnc02` at drop 0.3 and delay 5 has 444 000 of them
+//! (56 MB) beside a few hundred events the summary and the report use.
+//! Built as `serde_json::Value`s they took about 500 MB per reading, and
+//! an `etiquette sweep` kept the peak of every worker (13 GB over a
+//! 96-run sweep). So each line is first read only for its `event` and
+//! `k` ([`Head`]); fault records are checked to be JSON and counted, and
+//! the others are built in full.
+
+use std::borrow::Cow;
+use std::path::Path;
+
+use serde::Deserialize;
+use serde_json::Value;
+
+/// What a line is, and when: the rest of it is checked, not kept.
+#[derive(Debug, Deserialize)]
+pub(crate) struct Head<'a> {
+    /// The event's kind.
+    #[serde(borrow, default)]
+    pub event: Option<Cow<'a, str>>,
+    /// Its tick.
+    #[serde(default)]
+    pub k: Option<u64>,
+}
+
+impl<'a> Head<'a> {
+    /// Reads `line`'s head; an error if the line is not one JSON object.
+    pub fn of(line: &'a str) -> Result<Self, serde_json::Error> {
+        serde_json::from_str(line)
+    }
+
+    /// A fault record (`"event": "fault"`), one per faulty message.
+    pub fn is_fault(&self) -> bool {
+        self.event.as_deref() == Some("fault")
+    }
+}
+
+/// Every event of `path` but its fault records, in file order, and how
+/// many fault records it skipped. A line that is not JSON is an error
+/// naming the file and the line.
+pub(crate) fn read_events(path: &Path) -> Result<(Vec<Value>, usize), String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut events = Vec::new();
+    let mut faults = 0;
+    for (i, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let bad = |e: serde_json::Error| format!("{} line {}: {e}", path.display(), i + 1);
+        if Head::of(line).map_err(bad)?.is_fault() {
+            faults += 1;
+        } else {
+            events.push(serde_json::from_str(line).map_err(bad)?);
+        }
+    }
+    Ok((events, faults))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fault_records_are_counted_not_built_and_the_rest_is_kept_in_order() {
+        let dir = std::env::temp_dir().join(format!("etq-lines-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("events.jsonl");
+        std::fs::write(
+            &path,
+            concat!(
+                "{\"event\":\"spawn\",\"k\":1,\"id\":\"a\"}\n",
+                "{\"event\":\"fault\",\"fault\":\"delay\",\"k\":2,\"delay\":5}\n",
+                "\n",
+                "{\"event\":\"fault\",\"fault\":\"drop\",\"k\":3}\n",
+                "{\"event\":\"done\",\"k\":4,\"id\":\"a\"}\n",
+            ),
+        )
+        .unwrap();
+        let (events, faults) = read_events(&path).unwrap();
+        assert_eq!(faults, 2);
+        let kinds: Vec<_> = events
+            .iter()
+            .map(|e| e["event"].as_str().unwrap())
+            .collect();
+        assert_eq!(kinds, ["spawn", "done"]);
+        assert_eq!(events[1]["id"], "a");
+
+        // a broken fault record is an error naming the file and line, not skipped
+        std::fs::write(
+            &path,
+            "{\"event\":\"spawn\",\"k\":1}\n{\"event\":\"fault\",\"k\":\n",
+        )
+        .unwrap();
+        let e = read_events(&path).unwrap_err();
+        assert!(e.contains("events.jsonl line 2"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_head_reads_escaped_kinds_and_missing_fields() {
+        let h = Head::of("{\"event\":\"fa\\u0075lt\",\"x\":[1,{\"y\":2}]}").unwrap();
+        assert!(h.is_fault());
+        assert_eq!(h.k, None);
+        let h = Head::of("{\"k\":7}").unwrap();
+        assert!(!h.is_fault());
+        assert_eq!(h.k, Some(7));
+        assert!(Head::of("[1,2]").is_err());
+    }
+}
