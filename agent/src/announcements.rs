@@ -70,8 +70,8 @@ impl Announcements {
     }
 
     /// The fault records not yet written out.
-    pub fn take_faults(&mut self) -> Vec<Value> {
-        std::mem::take(&mut self.channel.fault_log)
+    pub fn take_faults(&mut self, k: u64) -> Vec<Value> {
+        self.channel.take_records(k)
     }
 
     fn reject(&mut self, cause: &str, sender: &str) {

@@ -275,7 +275,7 @@ pub async fn run(
                 .map_err(|_| AgentError::Bus("sensor poisoned".into()))?;
             sn.enter(k, Instant::now());
             sn.deliver(k, Instant::now());
-            record::write_faults(&mut faults_out, k, t, sn.take_faults())?;
+            record::write_faults(&mut faults_out, k, t, sn.take_faults(k))?;
         }
         // keep the disc and the zones not yet left subscribed as it moves:
         // before this tick's command, so that a new cell's subscriber
@@ -301,14 +301,14 @@ pub async fn run(
                 .lock()
                 .map_err(|_| AgentError::Bus("announcements poisoned".into()))?;
             an.deliver(k, Instant::now());
-            record::write_faults(&mut faults_out, k, t, an.take_faults())?;
+            record::write_faults(&mut faults_out, k, t, an.take_faults(k))?;
         }
         if let Some(rs) = &reserver {
             let mut rs = rs
                 .lock()
                 .map_err(|_| AgentError::Bus("reservations poisoned".into()))?;
             rs.deliver(k, Instant::now());
-            record::write_faults(&mut faults_out, k, t, rs.take_log())?;
+            record::write_faults(&mut faults_out, k, t, rs.take_log(k))?;
         }
         let t0 = (k - 1) as f64 * dt;
         at_rest_ticks = if odom.v < AT_REST_MPS {
@@ -430,7 +430,7 @@ pub async fn run(
                 let lead = odom.lead.map(|l| l.gap_m);
                 let stepped = rs.step(k, t0, own.s, own.v, &p, sensing.horizon_m, lead);
                 // its missed grants, timeouts and releases of this tick
-                record::write_faults(&mut faults_out, k, t, rs.take_log())?;
+                record::write_faults(&mut faults_out, k, t, rs.take_log(k))?;
                 stepped
             }
             _ => (reserve::Standing::default(), Vec::new()),

@@ -64,7 +64,8 @@ pub(crate) fn snapshot_json(snapshot: &[Observed]) -> Value {
 }
 
 /// Writes `lines` (faults heard, or a reserver's log) to the faults log,
-/// each stamped with the tick `k` and its time `t` (s).
+/// each stamped with the tick `k` and its time `t` (s) unless it has a
+/// tick of its own (the fault records, by `Channel::take_records`).
 pub(crate) fn write_faults(
     out: &mut impl Write,
     k: u64,
@@ -72,8 +73,10 @@ pub(crate) fn write_faults(
     lines: Vec<Value>,
 ) -> io::Result<()> {
     for mut f in lines {
-        f["k"] = json!(k);
-        f["t"] = json!(t);
+        if f.get("k").is_none() {
+            f["k"] = json!(k);
+            f["t"] = json!(t);
+        }
         writeln!(out, "{f}")?;
     }
     Ok(())

@@ -190,9 +190,10 @@ impl Reserver {
         }
     }
 
-    /// The fault records not yet written out, and the reservation events.
-    pub fn take_log(&mut self) -> Vec<Value> {
-        let mut out = std::mem::take(&mut self.channel.fault_log);
+    /// The fault records to write out at tick `k`, and the reservation
+    /// events.
+    pub fn take_log(&mut self, k: u64) -> Vec<Value> {
+        let mut out = self.channel.take_records(k);
         out.append(&mut self.log);
         out
     }

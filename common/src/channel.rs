@@ -31,8 +31,8 @@ pub struct Channel<T> {
     tick_s: f64,
     bursts: BTreeMap<VehicleId, BurstState>,
     held: Vec<(Due, T)>,
-    /// Fault records not yet written out.
-    pub fault_log: Vec<Value>,
+    /// Fault records not yet written out ([`Channel::take_records`]).
+    fault_log: Vec<Value>,
 }
 
 impl<T: Clone> Channel<T> {
@@ -77,8 +77,15 @@ impl<T: Clone> Channel<T> {
         let t = k as f64 * self.tick_s;
         let burst = self.bursts.entry(link.clone()).or_default();
         let fate = self.faults.fate(self.seed, &self.me, link, k, t, burst);
+        let tick_s = self.tick_s;
         let mut record = |more: Value| {
             let mut e = json!({"event": "fault", "receiver": self.me, "sender": sender});
+            if mode == ClockMode::Lockstep {
+                // the tick the message was due undelayed: the same in
+                // every replay, unlike the tick it happened to be heard at
+                e["k"] = json!(k + 1);
+                e["t"] = json!((k + 1) as f64 * tick_s);
+            }
             if let (Some(e), Value::Object(more)) = (e.as_object_mut(), more) {
                 e.extend(more);
                 e.extend(fields.clone());
@@ -111,6 +118,41 @@ impl<T: Clone> Channel<T> {
         }
     }
 
+    /// The fault records to write out at tick `k`, each with its `k` and
+    /// `t`. In lockstep a record carries the tick its message was due
+    /// undelayed (its stamp + 1) and is given out once that tick has come,
+    /// when every message stamped before it has been heard (the window
+    /// argument of the agent's sensor), in the order of their tick and
+    /// text: a message stamped `k` may be heard either side of the start of
+    /// tick `k + 1`, so records stamped with the tick they were heard at,
+    /// in the order heard, and those heard after the receiver's last tick
+    /// differed between replays. What is still held when the
+    /// receiver stops concerns messages due after its last tick, which
+    /// nothing used, and is not written. In realtime every record is given
+    /// out, stamped `k`.
+    pub fn take_records(&mut self, k: u64) -> Vec<Value> {
+        let tick_s = self.tick_s;
+        match self.mode {
+            ClockMode::Lockstep => {
+                let (mut out, later): (Vec<Value>, _) = std::mem::take(&mut self.fault_log)
+                    .into_iter()
+                    .partition(|e| e["k"].as_u64().is_none_or(|due| due <= k));
+                self.fault_log = later;
+                // in an order of their own, not of their arrival
+                out.sort_by_cached_key(|e| (e["k"].as_u64(), e.to_string()));
+                out
+            }
+            ClockMode::Realtime => {
+                let mut out = std::mem::take(&mut self.fault_log);
+                for e in &mut out {
+                    e["k"] = json!(k);
+                    e["t"] = json!(k as f64 * tick_s);
+                }
+                out
+            }
+        }
+    }
+
     /// Takes everything due by tick `k` (lockstep) or by `now` (realtime).
     pub fn due(&mut self, k: u64, now: Instant) -> Vec<T> {
         let mut out = Vec::new();
@@ -127,5 +169,81 @@ impl<T: Clone> Channel<T> {
             }
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::consensus::Policy;
+    use crate::run::BusSecurity;
+    use crate::scenario::Scenario;
+
+    fn channel(mode: ClockMode) -> Channel<u64> {
+        let mut scenario = Scenario::parse_toml(
+            include_str!("../../scenarios/cross-smoke.toml"),
+            "cross-smoke.toml",
+        )
+        .expect("the smoke scenario parses");
+        scenario.faults.drop = 0.5;
+        scenario.faults.delay = 3.0;
+        let m = Manifest {
+            demand: scenario.draw_demand(1),
+            scenario,
+            seed: 7,
+            policy: Policy::LeastAction,
+            mode,
+            prefix: "channel-test".into(),
+            version: "test".into(),
+            bus: BusSecurity::Secured,
+        };
+        Channel::new(VehicleId::from("me"), &m)
+    }
+
+    #[test]
+    fn lockstep_records_carry_the_tick_due_and_wait_for_it() {
+        let mut c = channel(ClockMode::Lockstep);
+        let sender = VehicleId::from("other");
+        for stamp in 0..20 {
+            c.admit(stamp, &sender, &sender, stamp, Instant::now(), Map::new());
+        }
+        // every message is dropped or delayed: one record each
+        let now = Instant::now();
+        let out = c.take_records(10);
+        let ticks: Vec<u64> = out.iter().map(|e| e["k"].as_u64().unwrap()).collect();
+        assert_eq!(
+            ticks,
+            (1..=10).collect::<Vec<_>>(),
+            "stamp + 1, up to tick 10"
+        );
+        assert!((out[4]["t"].as_f64().unwrap() - 5.0 * c.tick_s).abs() < 1e-12);
+        // the rest is given out when its tick comes, heard early or late
+        assert!(c.take_records(10).is_empty());
+        let later = c.take_records(25);
+        let ticks: Vec<u64> = later.iter().map(|e| e["k"].as_u64().unwrap()).collect();
+        assert_eq!(ticks, (11..=20).collect::<Vec<_>>());
+        // the same stamps give the same records in the same order, whatever
+        // the order heard and however they are taken
+        let mut again = channel(ClockMode::Lockstep);
+        for stamp in (0..20).rev() {
+            again.admit(stamp, &sender, &sender, stamp, now, Map::new());
+        }
+        let mut all = again.take_records(3);
+        all.extend(again.take_records(30));
+        let mut first = out;
+        first.extend(later);
+        assert_eq!(all, first);
+    }
+
+    #[test]
+    fn realtime_records_are_given_out_at_once_stamped_with_the_tick() {
+        let mut c = channel(ClockMode::Realtime);
+        let sender = VehicleId::from("other");
+        for stamp in 0..5 {
+            c.admit(stamp, &sender, &sender, stamp, Instant::now(), Map::new());
+        }
+        let out = c.take_records(2);
+        assert_eq!(out.len(), 5);
+        assert!(out.iter().all(|e| e["k"] == 2));
     }
 }

@@ -458,13 +458,23 @@ fn a_faulty_lockstep_run_replays_exactly() {
     let flags = ["--drop", "0.3", "--jitter", "3", "--reorder", "0.2"];
     faulty_run("replay-a", &flags);
     faulty_run("replay-b", &flags);
-    let read = |n: &str| {
+    let read = |n: &str, file: &str| {
         let d = std::env::temp_dir().join(format!("etiquette-test-{n}-{}", std::process::id()));
-        std::fs::read(d.join("trajectories.csv")).unwrap()
+        std::fs::read(d.join(file)).unwrap()
     };
     assert!(
-        read("replay-a") == read("replay-b"),
+        read("replay-a", "trajectories.csv") == read("replay-b", "trajectories.csv"),
         "same seed and faults, different runs"
+    );
+    // and the same record: every event, every fault record to its tick
+    let events = read("replay-a", "events.jsonl");
+    assert!(
+        String::from_utf8_lossy(&events).contains("\"event\":\"fault\""),
+        "the run recorded its faults"
+    );
+    assert!(
+        events == read("replay-b", "events.jsonl"),
+        "same seed and faults, different events"
     );
 }
 

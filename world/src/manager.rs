@@ -275,11 +275,9 @@ pub async fn run_manager(
                 .lock()
                 .map_err(|_| WorldError::Bus("manager inbox poisoned".into()))?;
             let due = ib.channel.due(tick.k, Instant::now());
-            (due, std::mem::take(&mut ib.channel.fault_log))
+            (due, ib.channel.take_records(tick.k))
         };
-        for mut f in faults {
-            f["k"] = json!(tick.k);
-            f["t"] = json!(tick.t);
+        for f in faults {
             writeln!(faults_out, "{f}")?;
         }
         // first the Done words (in a fixed order), then the bookings

@@ -258,9 +258,10 @@ impl Sensor {
         }
     }
 
-    /// The fault records not yet written out.
-    pub fn take_faults(&mut self) -> Vec<Value> {
-        std::mem::take(&mut self.channel.fault_log)
+    /// The fault records to write out at tick `k`
+    /// ([`Channel::take_records`]).
+    pub fn take_faults(&mut self, k: u64) -> Vec<Value> {
+        self.channel.take_records(k)
     }
 
     fn reject(&mut self, cause: &str, sender: &str) {
