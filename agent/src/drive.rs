@@ -66,7 +66,7 @@ const REALTIME_LAG_TICKS: u64 = 3;
 /// Speed recovery after a zone: gain (1/s) on the speed error and the
 /// largest acceleration (m/s²) it asks for (gentle, below `a_max`).
 const RECOVER_GAIN: f64 = 0.5;
-const RECOVER_ACCEL: f64 = 1.5;
+pub(crate) const RECOVER_ACCEL: f64 = 1.5;
 
 /// An entry speed (m/s) below which a plan that is due now is a crawl, not
 /// a crossing: see "pulling away from the line" in [`run`].

@@ -10,7 +10,15 @@ use etiquette_common::turns::{in_band, next_line, Binding, Turns, BIND_MARK_M, B
 use etiquette_common::wire::Odometry;
 use etiquette_common::{Params, VehicleId};
 
+use crate::drive::RECOVER_ACCEL;
 use crate::sense::Known;
+
+/// Whether `kn`'s beacons show it bound by its turn at `line`, its next
+/// stop line: still for [`BIND_TICKS`] up to its stamp, within the band
+/// before that line ([`etiquette_common::turns`]).
+fn waiting_at(kn: &Known, line: f64) -> bool {
+    kn.beacon.k >= kn.still_since + BIND_TICKS && in_band(line, kn.beacon.s)
+}
 
 /// What the shield needs to know of the road and the run, fixed for it.
 #[derive(Debug)]
@@ -69,10 +77,9 @@ impl Shield<'_> {
         let stamp = kn.beacon.k;
         // bound there once it stood still for BIND_TICKS before the
         // zone's line, the next line on its route
-        let waiting = stamp >= kn.still_since + BIND_TICKS
-            && in_band(om.line, kn.beacon.s)
-            && next_line(self.road.zones_on(route), kn.beacon.s)
-                .is_some_and(|l| (l - om.line).abs() < 1e-9);
+        let waiting = next_line(self.road.zones_on(route), kn.beacon.s)
+            .is_some_and(|l| (l - om.line).abs() < 1e-9)
+            && waiting_at(kn, om.line);
         Some(Seen {
             line_m: om.line,
             exit_m: om.exit,
@@ -95,7 +102,7 @@ impl Shield<'_> {
         let zones = self.road.zones_on(route);
         let (s, stamp) = (kn.beacon.s, kn.beacon.k);
         let next = next_line(zones, s)?;
-        let waiting = stamp >= kn.still_since + BIND_TICKS && in_band(next, s);
+        let waiting = waiting_at(kn, next);
         let mut lines: Vec<&RouteZone> = zones.iter().filter(|z| z.member.line > s).collect();
         lines.sort_by(|a, b| a.member.line.total_cmp(&b.member.line));
         lines.into_iter().find_map(|z| {
@@ -134,7 +141,7 @@ impl Shield<'_> {
         let zones = self.road.zones_on(route);
         let (s, stamp) = (kn.beacon.s, kn.beacon.k);
         let line = next_line(zones, s)?;
-        if stamp < kn.still_since + BIND_TICKS || !in_band(line, s) {
+        if !waiting_at(kn, line) {
             return None;
         }
         let mut colours = zones
@@ -238,14 +245,14 @@ impl Shield<'_> {
 }
 
 /// About how many ticks a vehicle at `v` m/s needs to drive `d` m, gaining
-/// speed gently (at the 1.5 m/s² of its recovery after a zone) up to the
+/// speed gently (at `RECOVER_ACCEL`, its recovery after a zone) up to the
 /// crossing speed, or keeping a faster one: what a plan from rest at its
 /// line takes to clear a zone. An estimate for liveness, never for safety.
 pub fn ticks_to_drive(d: f64, v: f64, p: &Params) -> u64 {
     if d <= 0.0 {
         return 0;
     }
-    let a = 1.5;
+    let a = RECOVER_ACCEL;
     let vt = v.max(p.v_cross_mps);
     let t1 = (vt - v) / a;
     let d1 = 0.5 * (v + vt) * t1;

@@ -112,11 +112,6 @@ pub struct Turns {
     colours: usize,
 }
 
-/// Ticks of one block of a cycle of `colours`.
-fn block_of(colours: usize) -> u64 {
-    (TURN_CYCLE_TICKS / colours.max(1) as u64).max(MIN_TURN_TICKS)
-}
-
 /// Union–find over node indices.
 fn root(parent: &mut [usize], mut a: usize) -> usize {
     while parent[a] != a {
@@ -214,7 +209,7 @@ impl Turns {
     /// Ticks of one block: [`TURN_CYCLE_TICKS`] shared among the colours,
     /// at least [`MIN_TURN_TICKS`].
     pub fn block(&self) -> u64 {
-        block_of(self.colours)
+        (TURN_CYCLE_TICKS / self.colours.max(1) as u64).max(MIN_TURN_TICKS)
     }
 
     /// Whether tick `k` is in the turn of `colour`.
