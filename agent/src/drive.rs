@@ -235,6 +235,7 @@ pub async fn run(
     let mut own_last: Option<Beacon> = None;
     let turns = Turns::new(&road);
     let mut binding = Binding::default();
+    let mut drained = guard::Drained::new(route, m, &road);
     // consecutive ticks on which the shield found a standoff of staleness
     let mut stale_for: u64 = 0;
     // consecutive ticks at rest
@@ -654,8 +655,9 @@ pub async fn run(
                 u = u.max(PROMISE_ACCEL_MPS2);
             }
         }
+        drained.observe(&known, &road, &p);
         let shielded = guard.apply(
-            k, &odom, u, ahead, &known, blind, &binding, to_mark, &unagreed,
+            k, &odom, u, ahead, &known, blind, &binding, &drained, to_mark, &unagreed,
         );
         stale_for = if shielded.stale { stale_for + 1 } else { 0 };
         u = shielded.u;

@@ -2,9 +2,9 @@
 //! zone still ahead (with the turns of [`etiquette_common::turns`]) and
 //! car-following on the range sensor.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
-use etiquette_common::run::{RouteZone, RunRoad};
+use etiquette_common::run::{Manifest, RouteZone, RunRoad};
 use etiquette_common::shield::{self, Bound, Leader, Seen};
 use etiquette_common::turns::{in_band, next_line, Binding, Turns, BIND_MARK_M, BIND_TICKS};
 use etiquette_common::wire::Odometry;
@@ -158,7 +158,8 @@ impl Shield<'_> {
     /// The command `u` bounded by the shield at every zone in `ahead`:
     /// the vehicle gives up its last chance to stop before a zone's line
     /// only when every vehicle of another class there is proven out or
-    /// stoppable, and, where it is bound by its turn, only in its turn.
+    /// stoppable, and, where it is bound by its turn, only in its turn or
+    /// once released from it ([`Drained`]).
     /// Held, it waits at the standoff — or, when `to_mark`, creeps up to
     /// [`BIND_MARK_M`] to be bound there.
     #[allow(clippy::too_many_arguments)]
@@ -171,6 +172,7 @@ impl Shield<'_> {
         known: &[Known],
         blind: bool,
         binding: &Binding,
+        drained: &Drained,
         to_mark: bool,
         unagreed: &BTreeMap<usize, Vec<VehicleId>>,
     ) -> Shielded {
@@ -209,7 +211,9 @@ impl Shield<'_> {
                         .proven_stoppable(p))
             });
             let colour = self.turns.colour(z.zone, z.member.class);
-            let out_of_turn = binding.bound_at(z.member.line) && !self.turns.in_turn(k, colour);
+            let out_of_turn = binding.bound_at(z.member.line)
+                && !self.turns.in_turn(k, colour)
+                && !drained.released(self.road, z.member.line);
             // the shield's rule (`shield::may_commit`), from the proofs
             // above; and under `--policy announce`, the others' word
             let unsaid = unagreed.get(&z.zone);
@@ -244,6 +248,98 @@ impl Shield<'_> {
     }
 }
 
+/// Where a vehicle bound by its turn is released from it: at a line past
+/// which nobody can ever again be in its way, because the last vehicle of
+/// every route that conflicts with it there has crossed.
+///
+/// Sound without a word to anyone, and without changing anybody's proofs:
+/// a vehicle proves a bound one stoppable by its turn only to cross a zone
+/// where the two conflict, before it has crossed; released, the bound
+/// vehicle gives up its chance to stop only once every such vehicle is out.
+/// The demand — every vehicle, its route and its order — is in the
+/// manifest each agent reads, and a route's vehicles enter in the order of
+/// the demand (one queue per entry lane) and never overtake, so the last
+/// one seen out means all are. It covers the proofs by a leader too: a
+/// vehicle behind the bound one on its route may be proven stoppable at an
+/// earlier line of that route through it, so every line up to this one
+/// must be drained; a vehicle of another route in its lane could be
+/// proven through it at a line of its own, so a route that shares its
+/// entry lane is never released (the rule is for the drain of a run, where
+/// a head bound at its line otherwise waited up to a block, 50 s on a
+/// cross, at an empty junction: `ARCHITECTURE.md`, "Released when the
+/// road is drained").
+#[derive(Debug)]
+pub struct Drained {
+    /// This vehicle's route.
+    route: usize,
+    /// Whether another route shares its entry lane.
+    shares_lane: bool,
+    /// The last vehicle of each route in the demand (none drawn: absent).
+    last: BTreeMap<usize, VehicleId>,
+    /// (zone, route): that route's last vehicle has been seen out of it.
+    out: BTreeSet<(usize, usize)>,
+}
+
+impl Drained {
+    /// For the vehicle on `route` of the run `m` on `road`.
+    pub fn new(route: usize, m: &Manifest, road: &RunRoad) -> Self {
+        let shares_lane = (0..road.routes.len()).any(|b| {
+            b != route
+                && (road.one_file_until(b, route).is_some()
+                    || road.one_file_until(route, b).is_some())
+        });
+        let last = m
+            .demand
+            .iter()
+            .map(|a| (a.route_index, a.id.clone()))
+            .collect();
+        Self {
+            route,
+            shares_lane,
+            last,
+            out: BTreeSet::new(),
+        }
+    }
+
+    /// Notes every last vehicle of its route that `known` shows out of a
+    /// zone (its rear past the zone's exit: beacons only lag, so it is).
+    pub fn observe(&mut self, known: &[Known], road: &RunRoad, p: &Params) {
+        for kn in known {
+            let route = kn.beacon.route as usize;
+            if self.last.get(&route) != Some(&kn.beacon.id) {
+                continue;
+            }
+            for z in road.zones_on(route) {
+                if kn.beacon.s - p.length_m >= z.member.exit {
+                    self.out.insert((z.zone, route));
+                }
+            }
+        }
+    }
+
+    /// Whether this vehicle, bound at `line`, is released from its turn
+    /// there: its route keeps its lane to itself, and at every zone of its
+    /// route up to that line, every route of another class has no vehicle
+    /// or its last one is out.
+    pub fn released(&self, road: &RunRoad, line: f64) -> bool {
+        !self.shares_lane
+            && road
+                .zones_on(self.route)
+                .iter()
+                .filter(|z| z.member.line <= line + 1e-9)
+                .all(|z| {
+                    road.points[z.zone]
+                        .members
+                        .iter()
+                        .filter(|om| om.class != z.member.class)
+                        .all(|om| {
+                            !self.last.contains_key(&om.route)
+                                || self.out.contains(&(z.zone, om.route))
+                        })
+                })
+    }
+}
+
 /// About how many ticks a vehicle at `v` m/s needs to drive `d` m, gaining
 /// speed gently (at `RECOVER_ACCEL`, its recovery after a zone) up to the
 /// crossing speed, or keeping a faster one: what a plan from rest at its
@@ -273,4 +369,105 @@ pub fn ticks_to_drive(d: f64, v: f64, p: &Params) -> u64 {
 /// haunt the lane).
 pub fn follow_guard(odom: &Odometry, u: f64, p: &Params) -> f64 {
     shield::follow(odom.lead, odom.v, u, p)
+}
+
+#[cfg(test)]
+mod tests {
+    use etiquette_common::wire::Beacon;
+
+    use super::*;
+    use crate::test_run as run;
+
+    /// `id` of the demand of `m` at `s` m along its route.
+    fn at(m: &Manifest, id: &VehicleId, s: f64) -> Known {
+        let a = m
+            .demand
+            .iter()
+            .find(|a| a.id == *id)
+            .expect("in the demand");
+        Known {
+            beacon: Beacon {
+                id: id.clone(),
+                k: 100,
+                route: a.route_index as u32,
+                s,
+                v: 3.0,
+                a: 0.0,
+                x: 0.0,
+                y: 0.0,
+                heading: 0.0,
+                length: m.scenario.params.length_m,
+                entered_at: a.time_s,
+                hazard: false,
+            },
+            age: 0,
+            still_since: 100,
+        }
+    }
+
+    /// The last and the second last vehicles of `route` in the demand.
+    fn last_two(m: &Manifest, route: usize) -> (VehicleId, VehicleId) {
+        let mut of: Vec<&VehicleId> = m
+            .demand
+            .iter()
+            .filter(|a| a.route_index == route)
+            .map(|a| &a.id)
+            .collect();
+        let last = of.pop().expect("a vehicle").clone();
+        (last, of.pop().expect("two vehicles").clone())
+    }
+
+    #[test]
+    fn a_bound_head_is_released_once_the_last_vehicle_of_the_other_road_is_out() {
+        let (m, road) = run(
+            include_str!("../../scenarios/cross-paper.toml"),
+            "cross-paper",
+        );
+        let p = m.scenario.params;
+        let line = road.zones_on(1)[0].member.line;
+        let exit = road.zones_on(0)[0].member.exit;
+        let mut d = Drained::new(1, &m, &road);
+        assert!(!d.released(&road, line), "nobody seen out yet");
+        let (last, before) = last_two(&m, 0);
+        // any vehicle but the last, out: not enough (one may come after it)
+        d.observe(&[at(&m, &before, exit + p.length_m + 5.0)], &road, &p);
+        assert!(!d.released(&road, line));
+        // the last one in the zone, its rear not out yet
+        d.observe(&[at(&m, &last, exit + p.length_m - 0.01)], &road, &p);
+        assert!(!d.released(&road, line));
+        // its rear past the exit: every vehicle of that road has crossed
+        d.observe(&[at(&m, &last, exit + p.length_m)], &road, &p);
+        assert!(d.released(&road, line));
+        // and it stays released when that vehicle is forgotten
+        d.observe(&[], &road, &p);
+        assert!(d.released(&road, line));
+        // the other road's head is not released by its own road's drain
+        let mut other = Drained::new(0, &m, &road);
+        let (own_last, _) = last_two(&m, 1);
+        other.observe(&[at(&m, &last, 1e3), at(&m, &own_last, 1e3)], &road, &p);
+        assert!(other.released(&road, road.zones_on(0)[0].member.line));
+        let mut other = Drained::new(0, &m, &road);
+        other.observe(&[at(&m, &last, 1e3)], &road, &p);
+        assert!(!other.released(&road, road.zones_on(0)[0].member.line));
+    }
+
+    #[test]
+    fn a_route_that_shares_its_entry_lane_is_never_released() {
+        // jnc02: through, left and right turns share their entry lanes; a
+        // vehicle behind on another route could be proven through the
+        // bound one at a line of its own
+        let (m, road) = run(include_str!("../../scenarios/b3d/jnc02.toml"), "jnc02");
+        let p = m.scenario.params;
+        let shared = (0..road.routes.len())
+            .find(|&r| {
+                (0..road.routes.len()).any(|b| b != r && road.one_file_until(b, r).is_some())
+            })
+            .expect("jnc02 has routes that share a lane");
+        let mut d = Drained::new(shared, &m, &road);
+        let everyone: Vec<Known> = m.demand.iter().map(|a| at(&m, &a.id, 1e4)).collect();
+        d.observe(&everyone, &road, &p);
+        for z in road.zones_on(shared) {
+            assert!(!d.released(&road, z.member.line));
+        }
+    }
 }

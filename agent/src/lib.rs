@@ -124,3 +124,23 @@ impl From<std::io::Error> for AgentError {
         Self::Io(e)
     }
 }
+
+/// A lockstep run of the scenario `text` (named `name`), seed 1, for the
+/// unit tests, and its road.
+#[cfg(test)]
+pub(crate) fn test_run(text: &str, name: &str) -> (Manifest, etiquette_common::run::RunRoad) {
+    let scenario =
+        etiquette_common::scenario::Scenario::parse_toml(text, name).expect("the scenario parses");
+    let road = etiquette_common::run::RunRoad::new(&scenario).expect("its road builds");
+    let m = Manifest {
+        demand: scenario.draw_demand(1),
+        scenario,
+        seed: 1,
+        policy: etiquette_common::consensus::Policy::LeastAction,
+        mode: etiquette_common::run::ClockMode::Lockstep,
+        prefix: "agent-test".into(),
+        version: "test".into(),
+        bus: etiquette_common::run::BusSecurity::Secured,
+    };
+    (m, road)
+}

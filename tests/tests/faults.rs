@@ -502,18 +502,40 @@ fn bad_fault_flags_exit_2_naming_the_flag() {
     }
 }
 
+/// Runs cross-paper with `flags` and checks it safe, never stuck, and
+/// every vehicle out; its summary.
+fn paper_run_completes(name: &str, flags: &[&str]) -> Value {
+    let dir = scratch(name);
+    let d = dir.to_str().unwrap().to_owned();
+    let mut args = vec!["run", "scenarios/cross-paper.toml", "--out", &d];
+    args.extend_from_slice(flags);
+    let out = etiquette(&args, RUN_DEADLINE);
+    let s = summary(&dir);
+    assert!(leftovers(&d).is_empty(), "processes outlived the run");
+    let code = match s["outcome"].as_str() {
+        Some("ok") => 0,
+        Some("disagreed") => 6,
+        other => panic!("{flags:?}: outcome {other:?}: {s}"),
+    };
+    assert_eq!(out.status.code(), Some(code), "{flags:?}: {s}");
+    assert_eq!(s["violations"], 0, "{flags:?}: {s}");
+    assert_eq!(
+        s["completed"], s["vehicles"],
+        "{flags:?}: every vehicle leaves: {s}"
+    );
+    assert_eq!(s["deadlocks"], 0, "{flags:?}: {s}");
+    s
+}
+
 #[test]
 fn the_issues_stale_setting_lets_every_vehicle_of_the_paper_scenario_out() {
     // Issue 11's own setting: half the beacons lost, the rest 10 ticks
     // late with up to 5 of jitter, a fifth reordered. With 4 s turns one
     // road kept the junction and 15 of 81 vehicles were still queued at
     // the end (saturated); with a cycle of 100 s every vehicle leaves.
-    let dir = scratch("stale-setting");
-    let d = dir.to_str().unwrap().to_owned();
-    let out = etiquette(
+    paper_run_completes(
+        "stale-setting",
         &[
-            "run",
-            "scenarios/cross-paper.toml",
             "--seed",
             "3",
             "--drop",
@@ -524,20 +546,17 @@ fn the_issues_stale_setting_lets_every_vehicle_of_the_paper_scenario_out() {
             "5",
             "--reorder",
             "0.2",
-            "--out",
-            &d,
         ],
-        RUN_DEADLINE,
     );
-    let s = summary(&dir);
-    assert!(leftovers(&d).is_empty(), "processes outlived the run");
-    let code = match s["outcome"].as_str() {
-        Some("ok") => 0,
-        Some("disagreed") => 6,
-        other => panic!("outcome {other:?}: {s}"),
-    };
-    assert_eq!(out.status.code(), Some(code), "{s}");
-    assert_eq!(s["violations"], 0, "{s}");
-    assert_eq!(s["completed"], s["vehicles"], "every vehicle leaves: {s}");
-    assert_eq!(s["deadlocks"], 0, "{s}");
+}
+
+#[test]
+fn a_head_bound_at_an_empty_junction_goes_once_the_other_road_is_drained() {
+    // At a delay of 5 ticks a head of seed 1 was bound at its line as the
+    // other road's turn began; that road's last vehicle left at 320 s and
+    // the head stood until its own turn, 30 s later: stuck (24.5 s still).
+    // Released once the last vehicle of the other road is seen out, it
+    // goes, and nothing stands still for 20 s.
+    let s = paper_run_completes("drained", &["--seed", "1", "--delay", "5"]);
+    assert!(s["longest_standstill_s"].as_f64().unwrap() < 20.0, "{s}");
 }

@@ -1,9 +1,7 @@
 //! The sensor's unit tests: forgetting, the cells' windows and the entry
 //! floor.
 
-use etiquette_common::consensus::Policy;
-use etiquette_common::run::{BusSecurity, RunRoad};
-use etiquette_common::scenario::Scenario;
+use etiquette_common::run::RunRoad;
 
 use super::*;
 
@@ -12,22 +10,10 @@ const CELL_M: f64 = 5.0;
 
 /// A sensor for the first vehicle of the smoke scenario, and the road.
 fn sensor() -> (Sensor, Manifest, RunRoad) {
-    let scenario = Scenario::parse_toml(
+    let (m, road) = crate::test_run(
         include_str!("../../../scenarios/cross-smoke.toml"),
         "cross-smoke.toml",
-    )
-    .expect("the smoke scenario parses");
-    let road = RunRoad::new(&scenario).expect("its road builds");
-    let m = Manifest {
-        demand: scenario.draw_demand(1),
-        scenario,
-        seed: 1,
-        policy: Policy::LeastAction,
-        mode: ClockMode::Lockstep,
-        prefix: "sense-test".into(),
-        version: "test".into(),
-        bus: BusSecurity::Secured,
-    };
+    );
     let me = m.demand[0].id.clone();
     (Sensor::new(me, &m, road.routes.clone()), m, road)
 }
