@@ -213,7 +213,7 @@ impl Shield<'_> {
             let colour = self.turns.colour(z.zone, z.member.class);
             let out_of_turn = binding.bound_at(z.member.line)
                 && !self.turns.in_turn(k, colour)
-                && !drained.released(self.road, z.member.line);
+                && !drained.released(self.road);
             // the shield's rule (`shield::may_commit`), from the proofs
             // above; and under `--policy announce`, the others' word
             let unsaid = unagreed.get(&z.zone);
@@ -259,12 +259,14 @@ impl Shield<'_> {
 /// The demand — every vehicle, its route and its order — is in the
 /// manifest each agent reads, and a route's vehicles enter in the order of
 /// the demand (one queue per entry lane) and never overtake, so the last
-/// one seen out means all are. It covers the proofs by a leader too: a
-/// vehicle behind the bound one on its route may be proven stoppable at an
-/// earlier line of that route through it, so every line up to this one
-/// must be drained; a vehicle of another route in its lane could be
-/// proven through it at a line of its own, so a route that shares its
-/// entry lane is never released (the rule is for the drain of a run, where
+/// one seen out means all are. It covers the proofs by a leader too
+/// (`shield::proofs`): a vehicle behind the bound one on its route may be
+/// proven stoppable through it at any zone of that route, earlier or
+/// later lines alike (a leader's proof bounds the follower's line from
+/// below only), so every zone of the route must be drained; a vehicle of
+/// another route in its lane could be proven through it at a line of its
+/// own, so a route that shares its entry lane is never released (the rule
+/// is for the drain of a run, where
 /// a head bound at its line otherwise waited up to a block, 50 s on a
 /// cross, at an empty junction: `ARCHITECTURE.md`, "Released when the
 /// road is drained").
@@ -317,26 +319,20 @@ impl Drained {
         }
     }
 
-    /// Whether this vehicle, bound at `line`, is released from its turn
-    /// there: its route keeps its lane to itself, and at every zone of its
-    /// route up to that line, every route of another class has no vehicle
-    /// or its last one is out.
-    pub fn released(&self, road: &RunRoad, line: f64) -> bool {
+    /// Whether this vehicle, bound by its turn, is released from it: its
+    /// route keeps its lane to itself, and at every zone of its route,
+    /// every route of another class has no vehicle or its last one is out.
+    pub fn released(&self, road: &RunRoad) -> bool {
         !self.shares_lane
-            && road
-                .zones_on(self.route)
-                .iter()
-                .filter(|z| z.member.line <= line + 1e-9)
-                .all(|z| {
-                    road.points[z.zone]
-                        .members
-                        .iter()
-                        .filter(|om| om.class != z.member.class)
-                        .all(|om| {
-                            !self.last.contains_key(&om.route)
-                                || self.out.contains(&(z.zone, om.route))
-                        })
-                })
+            && road.zones_on(self.route).iter().all(|z| {
+                road.points[z.zone]
+                    .members
+                    .iter()
+                    .filter(|om| om.class != z.member.class)
+                    .all(|om| {
+                        !self.last.contains_key(&om.route) || self.out.contains(&(z.zone, om.route))
+                    })
+            })
     }
 }
 
@@ -424,31 +420,53 @@ mod tests {
             "cross-paper",
         );
         let p = m.scenario.params;
-        let line = road.zones_on(1)[0].member.line;
         let exit = road.zones_on(0)[0].member.exit;
         let mut d = Drained::new(1, &m, &road);
-        assert!(!d.released(&road, line), "nobody seen out yet");
+        assert!(!d.released(&road), "nobody seen out yet");
         let (last, before) = last_two(&m, 0);
         // any vehicle but the last, out: not enough (one may come after it)
         d.observe(&[at(&m, &before, exit + p.length_m + 5.0)], &road, &p);
-        assert!(!d.released(&road, line));
+        assert!(!d.released(&road));
         // the last one in the zone, its rear not out yet
         d.observe(&[at(&m, &last, exit + p.length_m - 0.01)], &road, &p);
-        assert!(!d.released(&road, line));
+        assert!(!d.released(&road));
         // its rear past the exit: every vehicle of that road has crossed
         d.observe(&[at(&m, &last, exit + p.length_m)], &road, &p);
-        assert!(d.released(&road, line));
+        assert!(d.released(&road));
         // and it stays released when that vehicle is forgotten
         d.observe(&[], &road, &p);
-        assert!(d.released(&road, line));
+        assert!(d.released(&road));
         // the other road's head is not released by its own road's drain
         let mut other = Drained::new(0, &m, &road);
         let (own_last, _) = last_two(&m, 1);
         other.observe(&[at(&m, &last, 1e3), at(&m, &own_last, 1e3)], &road, &p);
-        assert!(other.released(&road, road.zones_on(0)[0].member.line));
+        assert!(other.released(&road));
         let mut other = Drained::new(0, &m, &road);
         other.observe(&[at(&m, &last, 1e3)], &road, &p);
-        assert!(!other.released(&road, road.zones_on(0)[0].member.line));
+        assert!(!other.released(&road));
+    }
+
+    #[test]
+    fn a_route_of_two_lines_waits_for_the_zones_past_its_line_too() {
+        // hwy06's route 2 meets route 3 at its first line and route 1 at a
+        // later one; a follower behind the bound head may be proven
+        // stoppable through it at the later line, so that zone must be
+        // drained as well before the head is released at the first
+        let (m, road) = run(include_str!("../../scenarios/b3d/hwy06.toml"), "hwy06");
+        let p = m.scenario.params;
+        let zones = road.zones_on(2);
+        let lines: BTreeSet<u64> = zones.iter().map(|z| z.member.line.to_bits()).collect();
+        assert!(lines.len() >= 2, "route 2 has two lines: {zones:?}");
+        let (last3, _) = last_two(&m, 3);
+        let (last1, _) = last_two(&m, 1);
+        let mut d = Drained::new(2, &m, &road);
+        d.observe(&[at(&m, &last3, 1e4)], &road, &p);
+        assert!(
+            !d.released(&road),
+            "route 1 still comes through the later zone"
+        );
+        d.observe(&[at(&m, &last1, 1e4)], &road, &p);
+        assert!(d.released(&road));
     }
 
     #[test]
@@ -466,8 +484,6 @@ mod tests {
         let mut d = Drained::new(shared, &m, &road);
         let everyone: Vec<Known> = m.demand.iter().map(|a| at(&m, &a.id, 1e4)).collect();
         d.observe(&everyone, &road, &p);
-        for z in road.zones_on(shared) {
-            assert!(!d.released(&road, z.member.line));
-        }
+        assert!(!d.released(&road));
     }
 }

@@ -214,7 +214,7 @@ pub fn merge_agent_records(run_dir: &Path) -> Result<AgentCounts, String> {
             let head =
                 Head::of(line).map_err(|e| format!("{} line {}: {e}", f.display(), i + 1))?;
             out.faults += u64::from(head.is_fault());
-            faults.push((head.k.unwrap_or(0), line));
+            faults.push((head.tick().unwrap_or(0), line));
         }
     }
     if !faults.is_empty() {
@@ -293,12 +293,12 @@ mod tests {
         // the float is kept as written (a JSON round trip would print 1.4)
         std::fs::write(
             agents.join("a.faults.jsonl"),
-            "{\"event\":\"fault\",\"k\":2,\"who\":\"a1\"}\n{\"event\":\"fault\",\"k\":5,\"t\":1.4000000000000001}\n",
+            "{\"event\":\"fault\",\"k\":2,\"receiver\":\"a1\"}\n{\"event\":\"fault\",\"k\":5,\"receiver\":\"a\",\"t\":1.4000000000000001}\n",
         )
         .unwrap();
         std::fs::write(
             agents.join("b.faults.jsonl"),
-            "{\"event\":\"fault\",\"k\":2,\"who\":\"b1\"}\n\n{\"event\":\"fault\",\"k\":3}\n{\"event\":\"shield\",\"k\":4}\n",
+            "{\"event\":\"fault\",\"k\":2,\"receiver\":\"b1\"}\n\n{\"event\":\"fault\",\"k\":3,\"receiver\":\"b\"}\n{\"event\":\"shield\",\"k\":4}\n",
         )
         .unwrap();
         let counts = merge_agent_records(&run).unwrap();
@@ -309,11 +309,11 @@ mod tests {
             lines,
             [
                 "{\"event\":\"spawn\",\"k\":1,\"t\":0.1}",
-                "{\"event\":\"fault\",\"k\":2,\"who\":\"a1\"}",
-                "{\"event\":\"fault\",\"k\":2,\"who\":\"b1\"}",
-                "{\"event\":\"fault\",\"k\":3}",
+                "{\"event\":\"fault\",\"k\":2,\"receiver\":\"a1\"}",
+                "{\"event\":\"fault\",\"k\":2,\"receiver\":\"b1\"}",
+                "{\"event\":\"fault\",\"k\":3,\"receiver\":\"b\"}",
                 "{\"event\":\"shield\",\"k\":4}",
-                "{\"event\":\"fault\",\"k\":5,\"t\":1.4000000000000001}",
+                "{\"event\":\"fault\",\"k\":5,\"receiver\":\"a\",\"t\":1.4000000000000001}",
             ]
         );
         assert!(!agents.join("a.faults.jsonl").exists());

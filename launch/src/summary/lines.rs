@@ -21,9 +21,13 @@ pub(crate) struct Head<'a> {
     /// The event's kind.
     #[serde(borrow, default)]
     pub event: Option<Cow<'a, str>>,
-    /// Its tick.
+    /// Its tick, as written (read as a tick by [`Head::tick`]).
     #[serde(default)]
-    pub k: Option<u64>,
+    k: Option<serde_json::Number>,
+    /// Whose receive path it is a record of: only the per-message fault
+    /// records have one (not, say, the launcher's crash records).
+    #[serde(default)]
+    receiver: Option<serde::de::IgnoredAny>,
 }
 
 impl<'a> Head<'a> {
@@ -32,9 +36,15 @@ impl<'a> Head<'a> {
         serde_json::from_str(line)
     }
 
-    /// A fault record (`"event": "fault"`), one per faulty message.
+    /// A per-message fault record (`"event": "fault"` with a `receiver`):
+    /// one per message dropped, delayed or duplicated.
     pub fn is_fault(&self) -> bool {
-        self.event.as_deref() == Some("fault")
+        self.event.as_deref() == Some("fault") && self.receiver.is_some()
+    }
+
+    /// Its tick, when it has one that is a tick.
+    pub fn tick(&self) -> Option<u64> {
+        self.k.as_ref().and_then(serde_json::Number::as_u64)
     }
 }
 
@@ -72,9 +82,10 @@ mod tests {
             &path,
             concat!(
                 "{\"event\":\"spawn\",\"k\":1,\"id\":\"a\"}\n",
-                "{\"event\":\"fault\",\"fault\":\"delay\",\"k\":2,\"delay\":5}\n",
+                "{\"event\":\"fault\",\"fault\":\"delay\",\"k\":2,\"delay\":5,\"receiver\":\"b\"}\n",
                 "\n",
-                "{\"event\":\"fault\",\"fault\":\"drop\",\"k\":3}\n",
+                "{\"event\":\"fault\",\"fault\":\"drop\",\"k\":3,\"receiver\":\"b\"}\n",
+                "{\"event\":\"fault\",\"fault\":\"crash\",\"k\":3.5,\"vehicle\":\"a\"}\n",
                 "{\"event\":\"done\",\"k\":4,\"id\":\"a\"}\n",
             ),
         )
@@ -85,8 +96,10 @@ mod tests {
             .iter()
             .map(|e| e["event"].as_str().unwrap())
             .collect();
-        assert_eq!(kinds, ["spawn", "done"]);
-        assert_eq!(events[1]["id"], "a");
+        // the launcher's crash record is kept, whatever its `k`
+        assert_eq!(kinds, ["spawn", "fault", "done"]);
+        assert_eq!(events[1]["fault"], "crash");
+        assert_eq!(events[2]["id"], "a");
 
         // a broken fault record is an error naming the file and line, not skipped
         std::fs::write(
@@ -101,12 +114,13 @@ mod tests {
 
     #[test]
     fn a_head_reads_escaped_kinds_and_missing_fields() {
-        let h = Head::of("{\"event\":\"fa\\u0075lt\",\"x\":[1,{\"y\":2}]}").unwrap();
+        let h = Head::of("{\"event\":\"fa\\u0075lt\",\"receiver\":{\"x\":[1,{\"y\":2}]}}").unwrap();
         assert!(h.is_fault());
-        assert_eq!(h.k, None);
+        assert_eq!(h.tick(), None);
         let h = Head::of("{\"k\":7}").unwrap();
         assert!(!h.is_fault());
-        assert_eq!(h.k, Some(7));
+        assert_eq!(h.tick(), Some(7));
+        assert_eq!(Head::of("{\"k\":-1.5}").unwrap().tick(), None);
         assert!(Head::of("[1,2]").is_err());
     }
 }
