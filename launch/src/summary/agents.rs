@@ -213,7 +213,7 @@ pub fn merge_agent_records(run_dir: &Path) -> Result<AgentCounts, String> {
         {
             let head =
                 Head::of(line).map_err(|e| format!("{} line {}: {e}", f.display(), i + 1))?;
-            out.faults += u64::from(head.is_fault());
+            out.faults += u64::from(head.is_any_fault());
             faults.push((head.tick().unwrap_or(0), line));
         }
     }
@@ -298,11 +298,14 @@ mod tests {
         .unwrap();
         std::fs::write(
             agents.join("b.faults.jsonl"),
-            "{\"event\":\"fault\",\"k\":2,\"receiver\":\"b1\"}\n\n{\"event\":\"fault\",\"k\":3,\"receiver\":\"b\"}\n{\"event\":\"shield\",\"k\":4}\n",
+            "{\"event\":\"fault\",\"k\":2,\"receiver\":\"b1\"}\n\n{\"event\":\"fault\",\"k\":3,\"fault\":\"crash\",\"vehicle\":\"b\"}\n{\"event\":\"shield\",\"k\":4}\n",
         )
         .unwrap();
         let counts = merge_agent_records(&run).unwrap();
-        assert_eq!(counts.faults, 4, "the shield line is merged, not counted");
+        assert_eq!(
+            counts.faults, 4,
+            "a crash is counted, the shield line merged only"
+        );
         let text = std::fs::read_to_string(run.join("events.jsonl")).unwrap();
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(
@@ -311,7 +314,7 @@ mod tests {
                 "{\"event\":\"spawn\",\"k\":1,\"t\":0.1}",
                 "{\"event\":\"fault\",\"k\":2,\"receiver\":\"a1\"}",
                 "{\"event\":\"fault\",\"k\":2,\"receiver\":\"b1\"}",
-                "{\"event\":\"fault\",\"k\":3,\"receiver\":\"b\"}",
+                "{\"event\":\"fault\",\"k\":3,\"fault\":\"crash\",\"vehicle\":\"b\"}",
                 "{\"event\":\"shield\",\"k\":4}",
                 "{\"event\":\"fault\",\"k\":5,\"receiver\":\"a\",\"t\":1.4000000000000001}",
             ]

@@ -42,6 +42,12 @@ impl<'a> Head<'a> {
         self.event.as_deref() == Some("fault") && self.receiver.is_some()
     }
 
+    /// Any fault record (`"event": "fault"`): a message's, or an injected
+    /// crash's; what `faults_injected` counts.
+    pub fn is_any_fault(&self) -> bool {
+        self.event.as_deref() == Some("fault")
+    }
+
     /// Its tick, when it has one that is a tick.
     pub fn tick(&self) -> Option<u64> {
         self.k.as_ref().and_then(serde_json::Number::as_u64)
