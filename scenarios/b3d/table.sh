@@ -7,8 +7,8 @@
 #   scenarios/b3d/table.sh [OUT]     (OUT: run directories, default runs/b3d-table)
 #
 # Needs a release build (cargo build --release) and jq. The two policies of
-# one scenario run side by side (two cores); the whole table takes about
-# 15 minutes on the 2-core machine. A run that disagrees exits 1 and still
+# one scenario run side by side (two cores); the whole table took 109 s at
+# `704caed` on the 2-core machine. A run that disagrees exits 1 and still
 # writes its summary; a run that fails to produce one shows as "failed".
 set -uo pipefail
 cd "$(dirname "$0")/../.."
