@@ -265,11 +265,10 @@ impl Shield<'_> {
 /// later lines alike (a leader's proof bounds the follower's line from
 /// below only), so every zone of the route must be drained; a vehicle of
 /// another route in its lane could be proven through it at a line of its
-/// own, so a route that shares its entry lane is never released (the rule
-/// is for the drain of a run, where
-/// a head bound at its line otherwise waited up to a block, 50 s on a
-/// cross, at an empty junction: `ARCHITECTURE.md`, "Released when the
-/// road is drained").
+/// own, so a route that shares its entry lane is never released. The rule
+/// is for the drain of a run, where a head bound at its line otherwise
+/// waited up to a block (50 s on a cross) at an empty junction:
+/// `ARCHITECTURE.md`, "Released when the road is drained".
 #[derive(Debug)]
 pub struct Drained {
     /// This vehicle's route.

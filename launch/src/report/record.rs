@@ -272,15 +272,9 @@ pub(crate) fn parse_trajectories(text: &str, path: &Path) -> Result<Vec<Sample>,
 fn parse_events(path: &Path, with_faults: bool) -> Result<Vec<Event>, ReportError> {
     let text = read_text(path)?;
     let mut lines = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        if line.trim().is_empty() {
-            continue;
-        }
-        let head = crate::summary::Head::of(line)
-            .map_err(|e| malformed(path, Some(i + 1), e.to_string()))?;
-        if with_faults || !head.is_fault() {
-            lines.push((i + 1, object_line(path, i + 1, line)?));
-        }
+    for kept in crate::summary::kept_lines(&text, with_faults) {
+        let (n, line) = kept.map_err(|(n, e)| malformed(path, Some(n), e.to_string()))?;
+        lines.push((n, object_line(path, n, line)?));
     }
     lines
         .into_iter()

@@ -6,8 +6,8 @@
 //! Built as `serde_json::Value`s they took about 500 MB per reading, and
 //! an `etiquette sweep` kept the peak of every worker (13 GB over a
 //! 96-run sweep). So each line is first read only for its `event` and
-//! `k` ([`Head`]); fault records are checked to be JSON and counted, and
-//! the others are built in full.
+//! `k` ([`Head`]); per-message fault records are checked to be JSON and
+//! skipped ([`kept_lines`]), and the others are built in full.
 
 use std::borrow::Cow;
 use std::path::Path;
@@ -54,25 +54,34 @@ impl<'a> Head<'a> {
     }
 }
 
-/// Every event of `path` but its fault records, in file order, and how
-/// many fault records it skipped. A line that is not JSON is an error
-/// naming the file and the line.
-pub(crate) fn read_events(path: &Path) -> Result<(Vec<Value>, usize), String> {
+/// The non-blank lines of the `events.jsonl` text `text`, numbered from 1,
+/// but its per-message fault records unless `with_faults`; a line whose
+/// head is not JSON is an error with its number.
+pub(crate) fn kept_lines(
+    text: &str,
+    with_faults: bool,
+) -> impl Iterator<Item = Result<(usize, &str), (usize, serde_json::Error)>> {
+    text.lines()
+        .enumerate()
+        .filter(|(_, line)| !line.trim().is_empty())
+        .filter_map(move |(i, line)| match Head::of(line) {
+            Ok(head) if !with_faults && head.is_fault() => None,
+            Ok(_) => Some(Ok((i + 1, line))),
+            Err(e) => Some(Err((i + 1, e))),
+        })
+}
+
+/// Every event of `path` but its per-message fault records, in file order.
+/// A line that is not JSON is an error naming the file and the line.
+pub(crate) fn read_events(path: &Path) -> Result<Vec<Value>, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let mut events = Vec::new();
-    let mut faults = 0;
-    for (i, line) in text.lines().enumerate() {
-        if line.trim().is_empty() {
-            continue;
-        }
-        let bad = |e: serde_json::Error| format!("{} line {}: {e}", path.display(), i + 1);
-        if Head::of(line).map_err(bad)?.is_fault() {
-            faults += 1;
-        } else {
-            events.push(serde_json::from_str(line).map_err(bad)?);
-        }
-    }
-    Ok((events, faults))
+    let bad = |(n, e): (usize, serde_json::Error)| format!("{} line {n}: {e}", path.display());
+    kept_lines(&text, false)
+        .map(|kept| {
+            let (n, line) = kept.map_err(bad)?;
+            serde_json::from_str(line).map_err(|e| bad((n, e)))
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -80,7 +89,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn fault_records_are_counted_not_built_and_the_rest_is_kept_in_order() {
+    fn fault_records_are_skipped_and_the_rest_is_kept_in_order() {
         let dir = std::env::temp_dir().join(format!("etq-lines-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("events.jsonl");
@@ -96,8 +105,7 @@ mod tests {
             ),
         )
         .unwrap();
-        let (events, faults) = read_events(&path).unwrap();
-        assert_eq!(faults, 2);
+        let events = read_events(&path).unwrap();
         let kinds: Vec<_> = events
             .iter()
             .map(|e| e["event"].as_str().unwrap())

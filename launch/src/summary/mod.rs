@@ -4,8 +4,8 @@
 //!   merged and summed.
 //! - `delays`: each vehicle's delay against its free pace, and the
 //!   delays per route and per driver class.
-//! - `lines`: `events.jsonl` read line by line, its fault records counted
-//!   and not built.
+//! - `lines`: `events.jsonl` read line by line, its per-message fault
+//!   records skipped unbuilt.
 //!
 //! This module holds the [`Summary`] and [`summarize`], which merges the
 //! world's report, its events and the agents' records into it.
@@ -26,7 +26,7 @@ use agents::{decision_times, read_audits};
 pub use agents::{merge_agent_records, AgentCounts};
 use delays::{delay_groups, mean, p95_of};
 pub use delays::{free_pace_delays, route_delays, DelayGroup};
-pub(crate) use lines::Head;
+pub(crate) use lines::kept_lines;
 
 /// The run's summary. Field names are part of the interface.
 #[derive(Debug, Clone, Serialize)]
@@ -258,7 +258,7 @@ pub fn summarize(
     .map_err(|e| format!("world.json: {e}"))?;
     let counts = merge_agent_records(run_dir)?;
     // the fault records were counted as they were merged (`counts.faults`)
-    let (events, _) = lines::read_events(&run_dir.join("events.jsonl"))?;
+    let events = lines::read_events(&run_dir.join("events.jsonl"))?;
     let road = RunRoad::new(&m.scenario)?;
     let str_of = |v: &Value, k: &str| v.get(k).and_then(Value::as_str).unwrap_or("").to_owned();
     let num = |v: &Value, k: &str| v.get(k).and_then(Value::as_f64).unwrap_or(f64::NAN);
