@@ -82,8 +82,8 @@ pub const BIND_BAND_M: f64 = 0.45;
 pub const BIND_MARK_M: f64 = 0.3;
 
 /// Ticks of one turn cycle: 100 s, shared out in equal blocks among the
-/// road's colours ([`Turns::block`]: 50 s each on a cross, 20 s on the
-/// five colours of `b3d/jnc02`). A bound vehicle can be proven by a beacon
+/// road's colours ([`Turns::block`]: 50 s each on a cross, 25 s on the
+/// four arms of `b3d/jnc02`). A bound vehicle can be proven by a beacon
 /// stamped in its own block's gap only if that beacon reaches the other
 /// within the other's block, so the block bounds the staleness the rule
 /// resolves (the goal is 20 ticks of delay plus 10 of jitter). It also
@@ -112,6 +112,91 @@ pub struct Turns {
     colours: usize,
 }
 
+/// Which groups of (zone, class) nodes meet: `roots[i]` is the group of
+/// node `i` (`index` maps a node to `i`), and two groups meet where two
+/// classes of one zone belong to them.
+fn meetings(
+    road: &RunRoad,
+    index: &BTreeMap<(usize, usize), usize>,
+    roots: &[usize],
+) -> BTreeMap<usize, BTreeSet<usize>> {
+    let mut adjacent: BTreeMap<usize, BTreeSet<usize>> = BTreeMap::new();
+    for (z, pt) in road.points.iter().enumerate() {
+        for a in &pt.members {
+            for b in &pt.members {
+                let (ra, rb) = (roots[index[&(z, a.class)]], roots[index[&(z, b.class)]]);
+                if a.class != b.class && ra != rb {
+                    adjacent.entry(ra).or_default().insert(rb);
+                }
+            }
+        }
+    }
+    adjacent
+}
+
+/// The groups of `lines` (the group of each node: the nodes of one stop
+/// line) joined by entry lane: in the order of the lanes' first routes,
+/// each group with a route of the lane joins the lane's first group unless
+/// some node of the one meets some node of the other. A lane's routes
+/// leave it one file, so its head blocks every route behind it: with a
+/// colour per line, a head whose route's turn had not come held the
+/// vehicles of the lane's other routes too, through their turns, and the
+/// heads of a junction of shared lanes waited for a block of their colour
+/// among five (`b3d/jnc02`: 4 of 5 runs stuck at a delay of 20 ticks).
+/// Joined, the lane crosses in its block whatever route its head takes —
+/// the split phasing of a signal. Roads whose routes keep their lanes to
+/// themselves (the crosses, the highways) keep their colours.
+fn lane_phases(
+    road: &RunRoad,
+    index: &BTreeMap<(usize, usize), usize>,
+    lines: &[usize],
+) -> Vec<usize> {
+    let adjacent = meetings(road, index, lines);
+    // the lane of a route: its first route (by index) in one file with it
+    let lane = |r: usize| {
+        (0..=r)
+            .find(|&b| road.one_file_until(b, r).is_some())
+            .unwrap_or(r)
+    };
+    let mut of_lane: BTreeMap<usize, BTreeSet<usize>> = BTreeMap::new();
+    for (z, pt) in road.points.iter().enumerate() {
+        for m in &pt.members {
+            of_lane
+                .entry(lane(m.route))
+                .or_default()
+                .insert(lines[index[&(z, m.class)]]);
+        }
+    }
+    let mut joined: Vec<usize> = (0..lines.len()).collect();
+    for groups in of_lane.values() {
+        let mut groups = groups.iter().copied();
+        let Some(first) = groups.next() else {
+            continue;
+        };
+        for g in groups {
+            let (a, b) = (root(&mut joined, first), root(&mut joined, g));
+            if a == b {
+                continue;
+            }
+            let mut of = |r: usize| -> Vec<usize> {
+                (0..lines.len())
+                    .filter(|&i| lines[i] == i && root(&mut joined, i) == r)
+                    .collect()
+            };
+            let (xs, ys) = (of(a), of(b));
+            let meet = xs.iter().any(|x| {
+                adjacent
+                    .get(x)
+                    .is_some_and(|near| ys.iter().any(|y| near.contains(y)))
+            });
+            if !meet {
+                joined[a.max(b)] = a.min(b);
+            }
+        }
+    }
+    lines.iter().map(|&g| root(&mut joined, g)).collect()
+}
+
 /// Union–find over node indices.
 fn root(parent: &mut [usize], mut a: usize) -> usize {
     while parent[a] != a {
@@ -122,13 +207,17 @@ fn root(parent: &mut [usize], mut a: usize) -> usize {
 }
 
 impl Turns {
-    /// Colours every (zone, class) of `road`: the zones that share a stop
-    /// line on some route take one colour (a vehicle bound there gives up
-    /// stoppability at all of them at once), and the classes of one zone
-    /// take different colours wherever that is possible (greedy, in index
-    /// order, so every process finds the same colours). Where it is not —
-    /// one line's zones meeting a class of their own chain's zone — the
-    /// two share a turn: still safe, only not resolved by turns.
+    /// Colours every (zone, class) of `road`:
+    /// - the zones that share a stop line on some route take one colour (a
+    ///   vehicle bound there gives up stoppability at all of them at once);
+    /// - so do the groups of one entry lane wherever none of them meets
+    ///   another ([`lane_phases`]): the lane's queue then flows in its
+    ///   block whatever route its head takes;
+    /// - the classes of one zone take different colours wherever that is
+    ///   possible (greedy, in index order, so every process finds the same
+    ///   colours). Where it is not — one line's zones meeting a class of
+    ///   their own chain's zone — the two share a turn: still safe, only
+    ///   not resolved by turns.
     pub fn new(road: &RunRoad) -> Self {
         let nodes: Vec<(usize, usize)> = road
             .points
@@ -154,18 +243,9 @@ impl Turns {
                 }
             }
         }
-        let roots: Vec<usize> = (0..nodes.len()).map(|i| root(&mut parent, i)).collect();
-        let mut adjacent: BTreeMap<usize, BTreeSet<usize>> = BTreeMap::new();
-        for (z, pt) in road.points.iter().enumerate() {
-            for a in &pt.members {
-                for b in &pt.members {
-                    let (ra, rb) = (roots[index[&(z, a.class)]], roots[index[&(z, b.class)]]);
-                    if a.class != b.class && ra != rb {
-                        adjacent.entry(ra).or_default().insert(rb);
-                    }
-                }
-            }
-        }
+        let lines: Vec<usize> = (0..nodes.len()).map(|i| root(&mut parent, i)).collect();
+        let roots = lane_phases(road, &index, &lines);
+        let adjacent = meetings(road, &index, &roots);
         let mut of_root: BTreeMap<usize, usize> = BTreeMap::new();
         for &r in roots.iter().collect::<BTreeSet<_>>() {
             let taken: BTreeSet<usize> = adjacent
@@ -380,6 +460,44 @@ mod tests {
                 t.colours()
             );
         }
+    }
+
+    #[test]
+    fn the_routes_of_one_entry_lane_share_a_turn_where_they_never_meet() {
+        // jnc02: left, through and right share each arm's lane; the arm
+        // crosses in its block whatever route its head takes (split
+        // phasing), four blocks of 25 s, one per arm
+        let r = road(include_str!("../../scenarios/b3d/jnc02.toml"));
+        let t = Turns::new(&r);
+        assert_eq!(t.colours(), 4, "{t:?}");
+        let line_colour = |route: usize| -> BTreeSet<usize> {
+            r.zones_on(route)
+                .iter()
+                .map(|z| t.colour(z.zone, z.member.class))
+                .collect()
+        };
+        let mut arms = BTreeSet::new();
+        for a in 0..r.routes.len() {
+            assert_eq!(line_colour(a).len(), 1, "route {a}: one line, one colour");
+            for b in 0..r.routes.len() {
+                let lane = r.one_file_until(a, b).is_some();
+                assert_eq!(
+                    line_colour(a) == line_colour(b),
+                    lane,
+                    "routes {a} and {b}: one colour exactly when they share a lane"
+                );
+            }
+            arms.insert(line_colour(a).into_iter().next());
+        }
+        assert_eq!(arms.len(), 4);
+        // a cross keeps one colour per road: its routes have lanes of
+        // their own
+        let cross = road(CROSS);
+        let t = Turns::new(&cross);
+        assert_eq!(t.colours(), 2);
+        let c0 = t.colour(0, cross.points[0].members[0].class);
+        let c1 = t.colour(0, cross.points[0].members[1].class);
+        assert_ne!(c0, c1);
     }
 
     #[test]

@@ -54,6 +54,8 @@ pub struct SweepOptions {
     pub agent_timeout: std::time::Duration,
     /// Drivers, in every cell.
     pub drivers: DriverOverrides,
+    /// Overrides the scenario's `drain_s` in every cell.
+    pub drain_s: Option<f64>,
     /// Every run on an open bus (`--insecure`) instead of a secured one.
     pub insecure: bool,
 }
@@ -247,6 +249,7 @@ pub async fn sweep(
                     agent_timeout: opts.agent_timeout,
                     progress: false,
                     drivers: opts.drivers,
+                    drain_s: opts.drain_s,
                     security: if opts.insecure {
                         Security::Insecure
                     } else {
@@ -492,6 +495,10 @@ fn to_markdown(opts: &SweepOptions, cells: &[Cell]) -> String {
     ]
     .iter()
     .filter_map(|(name, x, unit)| x.map(|x| format!("{name} {x}{unit}")))
+    .chain(
+        opts.drain_s
+            .map(|d| format!("a drain of {d} s after the last arrival")),
+    )
     .collect();
     let fixed = if fixed.is_empty() {
         String::new()
@@ -622,6 +629,7 @@ mod tests {
             },
             agent_timeout: std::time::Duration::from_secs(10),
             drivers: DriverOverrides::default(),
+            drain_s: None,
             insecure: false,
         }
     }
@@ -686,6 +694,15 @@ mod tests {
         assert!(
             md.contains("In every cell: jitter 5 ticks, reorder 0.2."),
             "{md}"
+        );
+        let drained = SweepOptions {
+            drain_s: Some(600.0),
+            ..opts()
+        };
+        let md_drained = to_markdown(&drained, &[failed_cell("x")]);
+        assert!(
+            md_drained.contains("reorder 0.2, a drain of 600 s after the last arrival."),
+            "{md_drained}"
         );
         assert!(
             md.contains("| stuck |") && md.contains("pairwise agreement"),

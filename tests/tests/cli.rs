@@ -285,6 +285,17 @@ fn bad_scenarios_and_flags_exit_2_with_a_clear_message() {
         err.contains("rate_veh_h") && err.contains("bad.toml"),
         "{err}"
     );
+    // a drain past the scenario's bound names the field and the flag
+    let long = etiquette(
+        &["run", "scenarios/cross-smoke.toml", "--drain-s", "99999"],
+        Duration::from_secs(60),
+    );
+    assert_eq!(long.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&long.stderr);
+    assert!(
+        err.contains("drain_s") && err.contains("--drain-s"),
+        "{err}"
+    );
     for args in [
         &["run", "scenarios/cross-smoke.toml", "--mode", "fast"][..],
         &["run", "scenarios/cross-smoke.toml", "--crash", "v1"][..],

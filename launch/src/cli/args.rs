@@ -97,6 +97,8 @@ pub(super) enum Command {
         faults: Box<FaultArgs>,
         #[command(flatten)]
         drivers: DriverArgs,
+        #[command(flatten)]
+        drain: DrainArgs,
         /// Wall-clock seconds to wait for an agent: for its command before declaring
         /// it unresponsive; for its liveliness token before its vehicle enters lost.
         #[arg(long, default_value_t = 10.0, value_parser = parse_timeout)]
@@ -151,6 +153,8 @@ pub(super) enum Command {
         duplicate: Option<f64>,
         #[command(flatten)]
         drivers: DriverArgs,
+        #[command(flatten)]
+        drain: DrainArgs,
         /// Every run on an open bus instead of a secured one.
         #[arg(long)]
         insecure: bool,
@@ -250,6 +254,16 @@ pub(super) enum Command {
         #[arg(long, allow_hyphen_values = true, value_parser = parse_finite)]
         xi: Option<f64>,
     },
+}
+
+/// How long `run` and `sweep` (every cell) go on after the arrivals end;
+/// overrides the scenario's `drain_s`.
+#[derive(clap::Args, Debug, Clone, Copy, Default)]
+pub(super) struct DrainArgs {
+    /// Simulated seconds after the last arrival before the run ends:
+    /// `drain_s` (a longer drain tells a slow run from a stuck one).
+    #[arg(long, value_name = "S", value_parser = parse_finite)]
+    pub(super) drain_s: Option<f64>,
 }
 
 /// Driver flags of `run` and `sweep` (every cell); each overrides the

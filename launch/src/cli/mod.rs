@@ -101,6 +101,7 @@ pub fn main_entry() -> ExitCode {
             run_id,
             faults,
             drivers,
+            drain,
             agent_timeout_s,
             mcap,
         } => {
@@ -120,6 +121,7 @@ pub fn main_entry() -> ExitCode {
                 agent_timeout: Duration::from_secs_f64(agent_timeout_s),
                 progress: true,
                 drivers: drivers.overrides(),
+                drain_s: drain.drain_s,
                 security: match (insecure, credentials) {
                     (true, _) => Security::Insecure,
                     (false, Some(dir)) => Security::Given(dir),
@@ -271,6 +273,7 @@ pub fn main_entry() -> ExitCode {
             reorder,
             duplicate,
             drivers,
+            drain,
             insecure,
         } => {
             init_tracing_quiet();
@@ -294,6 +297,7 @@ pub fn main_entry() -> ExitCode {
                 },
                 agent_timeout: Duration::from_secs_f64(agent_timeout_s),
                 drivers: drivers.overrides(),
+                drain_s: drain.drain_s,
                 insecure,
             };
             let rt = match runtime(2) {

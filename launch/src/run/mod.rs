@@ -69,6 +69,12 @@ pub async fn run(
     let mut scenario = Scenario::load(&opts.scenario).map_err(|e| e.to_string())?;
     scenario.faults = opts.faults.apply(&scenario.faults);
     let origin = opts.scenario.display();
+    if let Some(drain_s) = opts.drain_s {
+        scenario.drain_s = drain_s;
+        scenario
+            .validate(&format!("{origin} (--drain-s)"))
+            .map_err(|e| e.to_string())?;
+    }
     scenario
         .faults
         .validate()

@@ -38,6 +38,8 @@ pub struct RunOptions {
     pub progress: bool,
     /// Drivers that override the scenario's `[drivers]`.
     pub drivers: DriverOverrides,
+    /// Overrides the scenario's `drain_s`.
+    pub drain_s: Option<f64>,
     /// Who may speak on the bus.
     pub security: Security,
     /// This launcher's part of a run over several hosts (needs `run_id`
