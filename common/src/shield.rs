@@ -225,18 +225,25 @@ pub struct Leader {
 /// - one of `leaders`, entered before it on a route that keeps one file
 ///   with the follower's (`one_file`,
 ///   [`crate::run::RunRoad::one_file_until`]) for as far as the leader's
-///   rear can get, stopped before its line; and with that rear no further
-///   on than the follower's line here. Routes of one file measure route
-///   distance alike, so the two compare as they stand: the follower stops
-///   behind the leader's rear, `gap_min` back. This is what proves a queue
+///   rear can get, stopped before its line; and with the point the
+///   follower stops at behind that rear no further on than the
+///   follower's line here. Routes of one file measure route distance
+///   alike, so the two compare as they stand: the follower stops behind
+///   the leader's rear, `gap_min` back less the [`STOP_MARGIN_M`] a
+///   vehicle at rest may creep into ([`follow`]). Counted without that
+///   gap, a right-turner queued straight behind a head bound at the
+///   through line (`b3d/jnc02`: its line 6 m before the through line, it
+///   stood 0.55 m before it) was unprovable from beacons older than 4
+///   ticks, and held every conflicting head for good (`--seed 4 --delay 5
+///   --jitter 10`: 13 of 46 vehicles never left). This is what proves a queue
 ///   behind a leader that turns elsewhere, or that is of the judging
 ///   vehicle's own class here. Each vehicle known to queue between
 ///   the two (`queue`: every known vehicle's route and `entered_at`; those
 ///   entered between them, on a route that keeps one file with both, and
 ///   with each other such, for as far as the leader's rear can get) stops
-///   a length and `gap_min` further back, so with `n` of them the
-///   leader's rear may be `n · (length + gap_min)` beyond the follower's
-///   line. Without this, a right turn's queue, whose line is 8 m before
+///   a length and that gap further back, so with `n` of them the
+///   leader's rear may be `n · length + (n + 1) · (gap_min −
+///   STOP_MARGIN_M)` beyond the follower's line. Without this, a right turn's queue, whose line is 8 m before
 ///   the through lane's, was unprovable behind a leader waiting at the
 ///   later line three vehicles ahead.
 ///
@@ -282,7 +289,11 @@ pub fn proofs(
                                 between += 1.0;
                             }
                         }
-                        rear - between * (p.length_m + p.gap_min_m) <= f.line_m
+                        // each of the file stops `gap_min` behind the
+                        // one ahead, less the margin a vehicle at rest may
+                        // creep into (`follow`)
+                        let link = p.gap_min_m - STOP_MARGIN_M;
+                        rear - (between + 1.0) * link - between * p.length_m <= f.line_m
                     })
                 })
         })
@@ -650,12 +661,26 @@ mod tests {
             vec![false]
         );
         // not when the leader may stop so far on that the follower behind
-        // it could still pass its own line
-        let far = Leader {
-            line_m: 33.0 + p.length_m + 0.1,
+        // it could still pass its own line: it stops `gap_min` behind the
+        // leader's rear, less the margin it may creep into at rest
+        let link = p.gap_min_m - STOP_MARGIN_M;
+        let at_rear = |rear: f64| Leader {
+            line_m: rear + p.length_m,
             ..leader
         };
         let long = |a: usize, b: usize| (a < 2 && b < 2).then_some(60.0);
+        assert_eq!(
+            proofs(
+                &[follower],
+                &[at_rear(33.0 + link - 0.1)],
+                &[],
+                long,
+                &turns,
+                &p
+            ),
+            vec![true]
+        );
+        let far = at_rear(33.0 + link + 0.1);
         assert_eq!(
             proofs(&[follower], &[far], &[], long, &turns, &p),
             vec![false]
@@ -663,11 +688,7 @@ mod tests {
         // unless vehicles queue between them: each stops a length and
         // gap_min further back; only those of the file count, and only
         // those that entered between the two
-        let gap = p.length_m + p.gap_min_m;
-        let further = Leader {
-            line_m: 33.0 + p.length_m + gap - 0.1,
-            ..leader
-        };
+        let further = at_rear(33.0 + p.length_m + 2.0 * link - 0.1);
         assert_eq!(
             proofs(&[follower], &[further], &[], long, &turns, &p),
             vec![false]
@@ -692,10 +713,7 @@ mod tests {
             ),
             vec![false]
         );
-        let two = Leader {
-            line_m: 33.0 + p.length_m + 2.0 * gap - 0.1,
-            ..leader
-        };
+        let two = at_rear(33.0 + 2.0 * p.length_m + 3.0 * link - 0.1);
         assert_eq!(
             proofs(&[follower], &[two], &[(0, 4.0)], long, &turns, &p),
             vec![false]
@@ -707,6 +725,44 @@ mod tests {
     }
 
     proptest! {
+        /// What the proof behind a leader counts on ([`proofs`]): a
+        /// follower that keeps to its car-following ([`follow`]) behind a
+        /// leader that brakes to rest, however it would rather drive, never
+        /// comes nearer the leader's rear than `gap_min` less
+        /// [`STOP_MARGIN_M`].
+        #[test]
+        fn a_follower_stops_a_gap_less_the_margin_behind_its_leader(
+            gap in 0.0f64..40.0,
+            v in 0.0f64..5.0,
+            lead_v in 0.0f64..4.0,
+            lead_brake in 0.5f64..1.0,
+            wants in prop::collection::vec(-6.0f64..3.5, 1..400),
+        ) {
+            let p = Params::default();
+            let link = p.gap_min_m - STOP_MARGIN_M;
+            // a follower that can still keep its gap to where the leader
+            // would stop at b_max
+            prop_assume!(
+                gap + lead_v * lead_v / (2.0 * p.b_max_mps2) - p.gap_min_m
+                    > v * v / (2.0 * p.b_max_mps2)
+            );
+            let (mut gap, mut v, mut lead_v) = (gap, v, lead_v);
+            for &want in &wants {
+                let u = follow(Some(Lead { gap_m: gap, v: lead_v }), v, want, &p);
+                let me = step(VehicleState { s: 0.0, v, a: 0.0 }, u, p.tick_s, &p);
+                let lead = step(
+                    VehicleState { s: 0.0, v: lead_v, a: 0.0 },
+                    -lead_brake * p.b_max_mps2,
+                    p.tick_s,
+                    &p,
+                );
+                gap += lead.s - me.s;
+                v = me.v;
+                lead_v = lead.v;
+                prop_assert!(gap > link, "gap {gap} v {v} lead {lead_v}");
+            }
+        }
+
         /// The soundness of the turn proof: a bound vehicle that obeys its
         /// turns — gives up stoppability only in them, otherwise holds —
         /// is stoppable at every moment the proof names, whatever it
