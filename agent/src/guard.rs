@@ -264,17 +264,18 @@ impl Shield<'_> {
 /// proven stoppable through it at any zone of that route, earlier or
 /// later lines alike (a leader's proof bounds the follower's line from
 /// below only), so every zone of the route must be drained; a vehicle of
-/// another route in its lane could be proven through it at a line of its
-/// own, so a route that shares its entry lane is never released. The rule
+/// another route in its lane could be proven through it at a line of that
+/// route, so every zone of every route that keeps one file with it must be
+/// drained as well. The rule
 /// is for the drain of a run, where a head bound at its line otherwise
 /// waited up to a block (50 s on a cross) at an empty junction:
 /// `ARCHITECTURE.md`, "Released when the road is drained".
 #[derive(Debug)]
 pub struct Drained {
-    /// This vehicle's route.
-    route: usize,
-    /// Whether another route shares its entry lane.
-    shares_lane: bool,
+    /// This vehicle's route and every route that keeps one file with it
+    /// for a stretch (its entry lane's): a vehicle on any of them may be
+    /// proven stoppable through this one.
+    files: Vec<usize>,
     /// The last vehicle of each route in the demand (none drawn: absent).
     last: BTreeMap<usize, VehicleId>,
     /// (zone, route): that route's last vehicle has been seen out of it.
@@ -284,19 +285,20 @@ pub struct Drained {
 impl Drained {
     /// For the vehicle on `route` of the run `m` on `road`.
     pub fn new(route: usize, m: &Manifest, road: &RunRoad) -> Self {
-        let shares_lane = (0..road.routes.len()).any(|b| {
-            b != route
-                && (road.one_file_until(b, route).is_some()
-                    || road.one_file_until(route, b).is_some())
-        });
+        let files = (0..road.routes.len())
+            .filter(|&b| {
+                b == route
+                    || road.one_file_until(b, route).is_some()
+                    || road.one_file_until(route, b).is_some()
+            })
+            .collect();
         let last = m
             .demand
             .iter()
             .map(|a| (a.route_index, a.id.clone()))
             .collect();
         Self {
-            route,
-            shares_lane,
+            files,
             last,
             out: BTreeSet::new(),
         }
@@ -318,12 +320,13 @@ impl Drained {
         }
     }
 
-    /// Whether this vehicle, bound by its turn, is released from it: its
-    /// route keeps its lane to itself, and at every zone of its route,
-    /// every route of another class has no vehicle or its last one is out.
+    /// Whether this vehicle, bound by its turn, is released from it: at
+    /// every zone of its route and of every route that keeps one file with
+    /// it, every route of another class has no vehicle or its last one is
+    /// out.
     pub fn released(&self, road: &RunRoad) -> bool {
-        !self.shares_lane
-            && road.zones_on(self.route).iter().all(|z| {
+        self.files.iter().all(|&route| {
+            road.zones_on(route).iter().all(|z| {
                 road.points[z.zone]
                     .members
                     .iter()
@@ -332,6 +335,7 @@ impl Drained {
                         !self.last.contains_key(&om.route) || self.out.contains(&(z.zone, om.route))
                     })
             })
+        })
     }
 }
 
@@ -469,20 +473,63 @@ mod tests {
     }
 
     #[test]
-    fn a_route_that_shares_its_entry_lane_is_never_released() {
+    fn a_route_that_shares_its_entry_lane_waits_for_the_lanes_other_routes_too() {
         // jnc02: through, left and right turns share their entry lanes; a
-        // vehicle behind on another route could be proven through the
-        // bound one at a line of its own
+        // vehicle behind on another route of the lane could be proven
+        // through the bound one at a line of its own route, so the zones
+        // of those routes must be drained as well
         let (m, road) = run(include_str!("../../scenarios/b3d/jnc02.toml"), "jnc02");
         let p = m.scenario.params;
+        let lane = |r: usize| -> Vec<usize> {
+            (0..road.routes.len())
+                .filter(|&b| {
+                    b != r
+                        && (road.one_file_until(b, r).is_some()
+                            || road.one_file_until(r, b).is_some())
+                })
+                .collect()
+        };
         let shared = (0..road.routes.len())
-            .find(|&r| {
-                (0..road.routes.len()).any(|b| b != r && road.one_file_until(b, r).is_some())
-            })
+            .find(|&r| !lane(r).is_empty())
             .expect("jnc02 has routes that share a lane");
+        let conflicting = |r: usize| -> BTreeSet<usize> {
+            road.zones_on(r)
+                .iter()
+                .flat_map(|z| {
+                    road.points[z.zone]
+                        .members
+                        .iter()
+                        .filter(|om| om.class != z.member.class)
+                        .map(|om| om.route)
+                })
+                .collect()
+        };
+        let own = conflicting(shared);
+        // routes in the way of a lane-mate only, not of this route
+        let lanes: BTreeSet<usize> = lane(shared)
+            .into_iter()
+            .flat_map(conflicting)
+            .filter(|r| !own.contains(r))
+            .collect();
+        assert!(!lanes.is_empty(), "jnc02's lanes split to other conflicts");
+        let out = |routes: &mut dyn Iterator<Item = usize>| -> Vec<Known> {
+            routes
+                .filter_map(|r| m.demand.iter().filter(|a| a.route_index == r).last())
+                .map(|a| at(&m, &a.id, 1e4))
+                .collect()
+        };
         let mut d = Drained::new(shared, &m, &road);
+        d.observe(&out(&mut own.iter().copied()), &road, &p);
+        assert!(
+            !d.released(&road),
+            "its own conflicts are drained, those of its lane-mates are not"
+        );
+        d.observe(&out(&mut lanes.iter().copied()), &road, &p);
+        assert!(d.released(&road));
+        // and everyone out releases it too
+        let mut all = Drained::new(shared, &m, &road);
         let everyone: Vec<Known> = m.demand.iter().map(|a| at(&m, &a.id, 1e4)).collect();
-        d.observe(&everyone, &road, &p);
-        assert!(!d.released(&road));
+        all.observe(&everyone, &road, &p);
+        assert!(all.released(&road));
     }
 }
