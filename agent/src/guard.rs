@@ -514,7 +514,7 @@ mod tests {
         assert!(!lanes.is_empty(), "jnc02's lanes split to other conflicts");
         let out = |routes: &mut dyn Iterator<Item = usize>| -> Vec<Known> {
             routes
-                .filter_map(|r| m.demand.iter().filter(|a| a.route_index == r).last())
+                .filter_map(|r| m.demand.iter().rfind(|a| a.route_index == r))
                 .map(|a| at(&m, &a.id, 1e4))
                 .collect()
         };
