@@ -7,7 +7,7 @@ use etiquette_common::planner::{self, Approach, Plan};
 use etiquette_common::run::{RouteZone, RunRoad, PARK_ROOM_M};
 use etiquette_common::shield;
 use etiquette_common::wire::Beacon;
-use etiquette_common::{Params, VehicleId};
+use etiquette_common::Params;
 
 /// Most zones of one chain an agent decides at each tick (each is one
 /// exact solve); zones further along the chain are left to the shield.
@@ -112,47 +112,4 @@ pub(crate) fn ordered_plan(
     // the head's own order does
     let held_by_chain = need > hd.t_req.max(hd.plan.t_in) + 1e-6;
     Some((plan, need, delayed, held_by_chain))
-}
-
-/// Per zone of the chain, the vehicles its order (`(zone, order)`) puts
-/// ahead of `me`: what a tracked plan depends on (who comes after it does
-/// not).
-pub(crate) fn ahead_of<'a>(
-    me: &VehicleId,
-    orders: impl IntoIterator<Item = (usize, &'a [VehicleId])>,
-) -> Vec<(usize, Vec<VehicleId>)> {
-    orders
-        .into_iter()
-        .map(|(zone, order)| {
-            let before = order.iter().take_while(|id| *id != me);
-            (zone, before.cloned().collect())
-        })
-        .collect()
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn only_the_vehicles_ahead_count() {
-        let me = VehicleId::from("v2");
-        let of = |orders: &[&[&str]]| {
-            let ids: Vec<Vec<VehicleId>> = orders
-                .iter()
-                .map(|o| o.iter().map(|&s| VehicleId::from(s)).collect())
-                .collect();
-            ahead_of(&me, ids.iter().enumerate().map(|(z, o)| (z, o.as_slice())))
-        };
-        let base = of(&[&["v1", "v2", "v3"], &["v2"]]);
-        assert_eq!(base, vec![(0, vec![VehicleId::from("v1")]), (1, vec![])]);
-        // followers dropping in and out change nothing
-        assert_eq!(of(&[&["v1", "v2"], &["v2", "v4", "v3"]]), base);
-        // a vehicle ahead does, and so does the order of those ahead
-        assert_ne!(of(&[&["v1", "v2"], &["v4", "v2"]]), base);
-        assert_ne!(
-            of(&[&["v4", "v1", "v2"], &["v2"]]),
-            of(&[&["v1", "v4", "v2"], &["v2"]])
-        );
-    }
 }

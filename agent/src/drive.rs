@@ -28,7 +28,7 @@ use zenoh::Session;
 
 use crate::announcements::Announcements;
 use crate::bus::{self, bus, publish, Sent, Watched};
-use crate::chain::{ahead_of, next_chain, ordered_plan};
+use crate::chain::{next_chain, ordered_plan};
 use crate::sense::{Known, Sensor};
 use crate::{guard, record, reserve, usage, AgentConfig, AgentError};
 
@@ -42,9 +42,8 @@ struct Tracked {
     t_in_abs: f64,
     /// Its motion, relative to `(s0, t0)`.
     trajectory: etiquette_common::trajectory::Trajectory,
-    /// The vehicles the orders it belongs to put ahead of this one, per
-    /// zone of the chain.
-    ahead: Vec<(usize, Vec<VehicleId>)>,
+    /// The orders it belongs to, per zone of the chain.
+    orders: Vec<(usize, Vec<VehicleId>)>,
 }
 
 /// Ticks without any delivered beacon (one's own echo included) after
@@ -459,33 +458,25 @@ pub async fn run(
         } else {
             ordered_plan(chain, &decisions, own_last.as_ref(), &road, &p)
         };
-        let ahead = ahead_of(
-            &me,
-            decisions.iter().map(|(z, d)| (z.zone, d.order.as_slice())),
-        );
+        let orders: Vec<(usize, Vec<VehicleId>)> = decisions
+            .iter()
+            .map(|(z, d)| (z.zone, d.order.clone()))
+            .collect();
         if let (Some((hplan, need, _, _)), Some(own)) = (&head, &own_last) {
-            // Keep the current plan while the orders put the same vehicles
-            // ahead of this one, the new plan would only enter later, and
-            // the current one still enters no earlier than the orders
-            // require. Re-planning every tick from rest would restart the
-            // energy-optimal start (zero initial acceleration) forever and
-            // never move. Others predict our exit from the new, later plan,
-            // so keeping the earlier one is safe for those behind us; it
-            // still respects those ahead. Who is behind does not count:
-            // under loss the vehicles queued behind drop in and out of the
-            // orders as their beacons age past `CONSENSUS_MAX_AGE`, and a
-            // head whose every such change re-planned it from rest crept at
-            // 4 mm/s for 160 s at an empty junction (`b3d/jnc02`, seed 3,
-            // `--drop 0.7 --delay 5 --jitter 10 --drain-s 600`: from 460 s
-            // on, first in every order, its orders changed 618 times at
-            // each of its five zones).
+            // Keep the current plan while the orders are unchanged, the new
+            // plan would only enter later, and the current one still enters
+            // no earlier than the orders require. Re-planning every tick
+            // from rest would restart the energy-optimal start (zero initial
+            // acceleration) forever and never move. Others predict our exit
+            // from the new, later plan, so keeping the earlier one is safe
+            // for those behind us; it still respects those ahead.
             // Inside the zone the fresh plan always wins: it holds speed or
             // speeds up to v_c, where a kept approach plan would go on at
             // whatever entry speed it was made with (a crawl, for one made
             // from rest at the line).
             let keep = hplan.kind != PlanKind::InZone
                 && plan.as_ref().is_some_and(|old| {
-                    old.ahead == ahead
+                    old.orders == orders
                         && hplan.t_in + t0 >= old.t_in_abs - 1e-9
                         && old.t_in_abs >= need + t0 - 1e-9
                 });
@@ -495,7 +486,7 @@ pub async fn run(
                     t0,
                     t_in_abs: hplan.t_in + t0,
                     trajectory: hplan.trajectory(),
-                    ahead: ahead.clone(),
+                    orders: orders.clone(),
                 });
             }
         }
