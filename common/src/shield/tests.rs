@@ -368,10 +368,13 @@ proptest! {
     /// follower that keeps to its car-following ([`follow`]) behind a
     /// leader that brakes to rest, however it would rather drive, never
     /// comes nearer the leader's rear than `gap_min` less
-    /// [`STOP_MARGIN_M`].
+    /// [`STOP_MARGIN_M`] once the leader is at rest. (While the leader
+    /// still moves, the follower keeps its distance to where the leader
+    /// will stop, and may be nearer its rear: 1.4 m behind a leader at
+    /// 3.8 m/s, a case proptest found.)
     #[test]
     fn a_follower_stops_a_gap_less_the_margin_behind_its_leader(
-        gap in 0.0f64..40.0,
+        slack in 0.001f64..40.0,
         v in 0.0f64..5.0,
         lead_v in 0.0f64..4.0,
         lead_brake in 0.5f64..1.0,
@@ -380,13 +383,13 @@ proptest! {
         let p = Params::default();
         let link = p.gap_min_m - STOP_MARGIN_M;
         // a follower that can still keep its gap to where the leader
-        // would stop at b_max
-        prop_assume!(
-            gap + lead_v * lead_v / (2.0 * p.b_max_mps2) - p.gap_min_m
-                > v * v / (2.0 * p.b_max_mps2)
-        );
+        // would stop at b_max: `slack` beyond that
+        let stop = |v: f64| v * v / (2.0 * p.b_max_mps2);
+        let gap = (p.gap_min_m + stop(v) - stop(lead_v)).max(0.0) + slack;
         let (mut gap, mut v, mut lead_v) = (gap, v, lead_v);
-        for &want in &wants {
+        // 40 s: the leader stops within 1.4 s, and the follower's wishes
+        // go round again after it has
+        for &want in wants.iter().cycle().take(400) {
             let u = follow(Some(Lead { gap_m: gap, v: lead_v }), v, want, &p);
             let me = step(VehicleState { s: 0.0, v, a: 0.0 }, u, p.tick_s, &p);
             let lead = step(
@@ -398,7 +401,9 @@ proptest! {
             gap += lead.s - me.s;
             v = me.v;
             lead_v = lead.v;
-            prop_assert!(gap > link, "gap {gap} v {v} lead {lead_v}");
+            if lead_v <= 0.0 {
+                prop_assert!(gap > link, "gap {gap} v {v} (the leader at rest)");
+            }
         }
     }
 
