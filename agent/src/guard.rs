@@ -272,9 +272,9 @@ impl Shield<'_> {
 /// `ARCHITECTURE.md`, "Released when the road is drained".
 #[derive(Debug)]
 pub struct Drained {
-    /// This vehicle's route and every route that keeps one file with it
-    /// for a stretch (its entry lane's): a vehicle on any of them may be
-    /// proven stoppable through this one.
+    /// The routes of this vehicle's entry lane, its own included (they
+    /// keep one file from their start, [`RunRoad::one_file_until`]): a
+    /// vehicle on any of them may be proven stoppable through this one.
     files: Vec<usize>,
     /// The last vehicle of each route in the demand (none drawn: absent).
     last: BTreeMap<usize, VehicleId>,
@@ -286,11 +286,7 @@ impl Drained {
     /// For the vehicle on `route` of the run `m` on `road`.
     pub fn new(route: usize, m: &Manifest, road: &RunRoad) -> Self {
         let files = (0..road.routes.len())
-            .filter(|&b| {
-                b == route
-                    || road.one_file_until(b, route).is_some()
-                    || road.one_file_until(route, b).is_some()
-            })
+            .filter(|&b| road.entry_lane(b) == road.entry_lane(route))
             .collect();
         let last = m
             .demand
@@ -482,11 +478,7 @@ mod tests {
         let p = m.scenario.params;
         let lane = |r: usize| -> Vec<usize> {
             (0..road.routes.len())
-                .filter(|&b| {
-                    b != r
-                        && (road.one_file_until(b, r).is_some()
-                            || road.one_file_until(r, b).is_some())
-                })
+                .filter(|&b| b != r && road.entry_lane(b) == road.entry_lane(r))
                 .collect()
         };
         let shared = (0..road.routes.len())

@@ -152,17 +152,11 @@ fn lane_phases(
     lines: &[usize],
 ) -> Vec<usize> {
     let adjacent = meetings(road, index, lines);
-    // the lane of a route: its first route (by index) in one file with it
-    let lane = |r: usize| {
-        (0..=r)
-            .find(|&b| road.one_file_until(b, r).is_some())
-            .unwrap_or(r)
-    };
     let mut of_lane: BTreeMap<usize, BTreeSet<usize>> = BTreeMap::new();
     for (z, pt) in road.points.iter().enumerate() {
         for m in &pt.members {
             of_lane
-                .entry(lane(m.route))
+                .entry(road.entry_lane(m.route))
                 .or_default()
                 .insert(lines[index[&(z, m.class)]]);
         }

@@ -259,6 +259,9 @@ pub fn proofs(
     p: &Params,
 ) -> Vec<bool> {
     let own: Vec<bool> = others.iter().map(|o| o.proven(turns, p)).collect();
+    // each of a file stops `gap_min` behind the one ahead, less the margin
+    // a vehicle at rest may creep into (`follow`)
+    let link = p.gap_min_m - STOP_MARGIN_M;
     others
         .iter()
         .enumerate()
@@ -289,10 +292,6 @@ pub fn proofs(
                                 between += 1.0;
                             }
                         }
-                        // each of the file stops `gap_min` behind the
-                        // one ahead, less the margin a vehicle at rest may
-                        // creep into (`follow`)
-                        let link = p.gap_min_m - STOP_MARGIN_M;
                         rear - (between + 1.0) * link - between * p.length_m <= f.line_m
                     })
                 })
