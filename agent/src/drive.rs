@@ -236,6 +236,7 @@ pub async fn run(
     let turns = Turns::new(&road);
     let mut binding = Binding::default();
     let mut drained = guard::Drained::new(route, m, &road);
+    let mut quiet = guard::Quiet::new(route, &road, sensing.cell_m);
     // consecutive ticks on which the shield found a standoff of staleness
     let mut stale_for: u64 = 0;
     // consecutive ticks at rest
@@ -281,15 +282,9 @@ pub async fn run(
         // keep the disc and the zones not yet left subscribed as it moves:
         // before this tick's command, so that a new cell's subscriber
         // hears every beacon stamped after this tick
+        let watching = watched(odom.s);
         cells
-            .update(
-                &session,
-                &keys,
-                &sensor,
-                &watched(odom.s),
-                Some(k),
-                sensing.cell_m,
-            )
+            .update(&session, &keys, &sensor, &watching, Some(k), sensing.cell_m)
             .await?;
         let (known, blind) = {
             let sn = sensor
@@ -656,8 +651,20 @@ pub async fn run(
             }
         }
         drained.observe(&known, &road, &p);
+        quiet.observe(k, blind, &watching);
+        let released = drained.released() || quiet.released(k, &known, &p);
         let shielded = guard.apply(
-            k, &odom, u, ahead, &known, blind, &binding, &drained, to_mark, &unagreed,
+            k,
+            &odom,
+            u,
+            ahead,
+            &known,
+            blind,
+            &binding,
+            released,
+            quiet.trusts_from(),
+            to_mark,
+            &unagreed,
         );
         stale_for = if shielded.stale { stale_for + 1 } else { 0 };
         u = shielded.u;

@@ -4,6 +4,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
+use etiquette_common::keys::cell_of;
 use etiquette_common::run::{Manifest, RouteZone, RunRoad};
 use etiquette_common::shield::{self, Bound, Leader, Seen};
 use etiquette_common::turns::{in_band, next_line, Binding, Turns, BIND_MARK_M, BIND_TICKS};
@@ -11,7 +12,7 @@ use etiquette_common::wire::Odometry;
 use etiquette_common::{Params, VehicleId};
 
 use crate::drive::RECOVER_ACCEL;
-use crate::sense::Known;
+use crate::sense::{Known, FORGET_TICKS};
 
 /// Whether `kn`'s beacons show it bound by its turn at `line`, its next
 /// stop line: still for [`BIND_TICKS`] up to its stamp, within the band
@@ -67,8 +68,17 @@ pub struct Shielded {
 
 impl Shield<'_> {
     /// How `kn` is seen at `zone` (when it is of another class than this
-    /// vehicle's `class` there), judged at the moment `k + lag`.
-    fn seen(&self, zone: usize, class: usize, kn: &Known, k: u64) -> Option<Seen> {
+    /// vehicle's `class` there), judged at the moment `k + lag`; its
+    /// binding counts only from a beacon stamped at `trusts_from` or later
+    /// ([`Quiet::trusts_from`]).
+    fn seen(
+        &self,
+        zone: usize,
+        class: usize,
+        kn: &Known,
+        k: u64,
+        trusts_from: u64,
+    ) -> Option<Seen> {
         let route = kn.beacon.route as usize;
         let om = self.road.points[zone].member(route)?;
         if om.class == class {
@@ -79,7 +89,8 @@ impl Shield<'_> {
         // zone's line, the next line on its route
         let waiting = next_line(self.road.zones_on(route), kn.beacon.s)
             .is_some_and(|l| (l - om.line).abs() < 1e-9)
-            && waiting_at(kn, om.line);
+            && waiting_at(kn, om.line)
+            && stamp >= trusts_from;
         Some(Seen {
             line_m: om.line,
             exit_m: om.exit,
@@ -96,13 +107,14 @@ impl Shield<'_> {
 
     /// `kn` as a leader of its file: the nearest stop line ahead of it
     /// before which it is proven stoppable at the moment `k + lag` — flat
-    /// out since its beacon, or by its turn at its next line — if any.
-    fn leader(&self, kn: &Known, k: u64) -> Option<Leader> {
+    /// out since its beacon, or by its turn at its next line (from a beacon
+    /// stamped at `trusts_from` or later) — if any.
+    fn leader(&self, kn: &Known, k: u64, trusts_from: u64) -> Option<Leader> {
         let route = kn.beacon.route as usize;
         let zones = self.road.zones_on(route);
         let (s, stamp) = (kn.beacon.s, kn.beacon.k);
         let next = next_line(zones, s)?;
-        let waiting = waiting_at(kn, next);
+        let waiting = waiting_at(kn, next) && stamp >= trusts_from;
         let mut lines: Vec<&RouteZone> = zones.iter().filter(|z| z.member.line > s).collect();
         lines.sort_by(|a, b| a.member.line.total_cmp(&b.member.line));
         lines.into_iter().find_map(|z| {
@@ -159,7 +171,9 @@ impl Shield<'_> {
     /// the vehicle gives up its last chance to stop before a zone's line
     /// only when every vehicle of another class there is proven out or
     /// stoppable, and, where it is bound by its turn, only in its turn or
-    /// once released from it ([`Drained`]).
+    /// once `released` from it ([`Drained`], [`Quiet`]). Others' bindings
+    /// count only from beacons stamped at `trusts_from` or later
+    /// ([`Quiet::trusts_from`]).
     /// Held, it waits at the standoff — or, when `to_mark`, creeps up to
     /// [`BIND_MARK_M`] to be bound there.
     #[allow(clippy::too_many_arguments)]
@@ -172,7 +186,8 @@ impl Shield<'_> {
         known: &[Known],
         blind: bool,
         binding: &Binding,
-        drained: &Drained,
+        released: bool,
+        trusts_from: u64,
         to_mark: bool,
         unagreed: &BTreeMap<usize, Vec<VehicleId>>,
     ) -> Shielded {
@@ -182,7 +197,7 @@ impl Shield<'_> {
         let leaders: Vec<Leader> = known
             .iter()
             .filter(|kn| kn.beacon.id != *self.me)
-            .filter_map(|kn| self.leader(kn, k))
+            .filter_map(|kn| self.leader(kn, k, trusts_from))
             .collect();
         let queue: Vec<(usize, f64)> = known
             .iter()
@@ -194,7 +209,12 @@ impl Shield<'_> {
             let others: Vec<(&VehicleId, Seen)> = known
                 .iter()
                 .filter(|kn| kn.beacon.id != *self.me)
-                .filter_map(|kn| Some((&kn.beacon.id, self.seen(z.zone, z.member.class, kn, k)?)))
+                .filter_map(|kn| {
+                    Some((
+                        &kn.beacon.id,
+                        self.seen(z.zone, z.member.class, kn, k, trusts_from)?,
+                    ))
+                })
                 .collect();
             let seen: Vec<Seen> = others.iter().map(|(_, s)| *s).collect();
             // a standoff: someone unproven who is at rest (waiting for
@@ -211,9 +231,8 @@ impl Shield<'_> {
                         .proven_stoppable(p))
             });
             let colour = self.turns.colour(z.zone, z.member.class);
-            let out_of_turn = binding.bound_at(z.member.line)
-                && !self.turns.in_turn(k, colour)
-                && !drained.released(self.road);
+            let out_of_turn =
+                binding.bound_at(z.member.line) && !self.turns.in_turn(k, colour) && !released;
             // the shield's rule (`shield::may_commit`), from the proofs
             // above; and under `--policy announce`, the others' word
             let unsaid = unagreed.get(&z.zone);
@@ -272,21 +291,43 @@ impl Shield<'_> {
 /// `ARCHITECTURE.md`, "Released when the road is drained".
 #[derive(Debug)]
 pub struct Drained {
-    /// The routes of this vehicle's entry lane, its own included (they
-    /// keep one file from their start, [`RunRoad::one_file_until`]): a
-    /// vehicle on any of them may be proven stoppable through this one.
-    files: Vec<usize>,
+    /// The (zone, route) pairs that must be drained ([`release_scope`]).
+    scope: Vec<(usize, usize)>,
     /// The last vehicle of each route in the demand (none drawn: absent).
     last: BTreeMap<usize, VehicleId>,
     /// (zone, route): that route's last vehicle has been seen out of it.
     out: BTreeSet<(usize, usize)>,
 }
 
+/// Where the vehicle on `route` is in the way of another once it gives up
+/// its turn: every (zone, route of another class there) at every zone of
+/// every route of its entry lane, its own included (they keep one file from
+/// their start, [`RunRoad::one_file_until`]: a vehicle on any of them may
+/// be proven stoppable through this one), with that route's exit there.
+fn release_scope(route: usize, road: &RunRoad) -> Vec<(usize, usize, f64)> {
+    let lane = road.entry_lane(route);
+    let mut scope: Vec<(usize, usize, f64)> = (0..road.routes.len())
+        .filter(|&b| road.entry_lane(b) == lane)
+        .flat_map(|b| road.zones_on(b))
+        .flat_map(|z| {
+            road.points[z.zone]
+                .members
+                .iter()
+                .filter(|om| om.class != z.member.class)
+                .map(|om| (z.zone, om.route, om.exit))
+        })
+        .collect();
+    scope.sort_by_key(|&(zone, route, _)| (zone, route));
+    scope.dedup_by(|a, b| (a.0, a.1) == (b.0, b.1));
+    scope
+}
+
 impl Drained {
     /// For the vehicle on `route` of the run `m` on `road`.
     pub fn new(route: usize, m: &Manifest, road: &RunRoad) -> Self {
-        let files = (0..road.routes.len())
-            .filter(|&b| road.entry_lane(b) == road.entry_lane(route))
+        let scope = release_scope(route, road)
+            .into_iter()
+            .map(|(zone, route, _)| (zone, route))
             .collect();
         let last = m
             .demand
@@ -294,7 +335,7 @@ impl Drained {
             .map(|a| (a.route_index, a.id.clone()))
             .collect();
         Self {
-            files,
+            scope,
             last,
             out: BTreeSet::new(),
         }
@@ -320,18 +361,114 @@ impl Drained {
     /// every zone of its route and of every route that keeps one file with
     /// it, every route of another class has no vehicle or its last one is
     /// out.
-    pub fn released(&self, road: &RunRoad) -> bool {
-        self.files.iter().all(|&route| {
-            road.zones_on(route).iter().all(|z| {
-                road.points[z.zone]
-                    .members
-                    .iter()
-                    .filter(|om| om.class != z.member.class)
-                    .all(|om| {
-                        !self.last.contains_key(&om.route) || self.out.contains(&(z.zone, om.route))
-                    })
-            })
+    pub fn released(&self) -> bool {
+        self.scope.iter().all(|(zone, route)| {
+            !self.last.contains_key(route) || self.out.contains(&(*zone, *route))
         })
+    }
+}
+
+/// The release at a quiet junction: a vehicle bound by its turn is released
+/// from it while nobody it could be in the way of is near — every vehicle
+/// it knows on the routes of its [`release_scope`] is out of the zones
+/// there — provided it has heard, for [`FORGET_TICKS`], everything a
+/// vehicle there would beacon: in the network and never blind, its
+/// subscriptions covering every path of the scope from the network's
+/// entrance to the zone. Where [`Drained`] waits to *see* each route's last
+/// vehicle go (and a head that came after it had gone never does), this
+/// needs only that nobody is there now.
+///
+/// Sound under the assumption the sensor's forgetting already rests on
+/// ([`crate::sense::FORGET_TICKS`]): a vehicle in the cells an agent
+/// watches, not partitioned, has some beacon of every [`FORGET_TICKS`]
+/// ticks reach it. A vehicle `j` relies on this one's binding only to give
+/// up its chance to stop at a zone of the scope, before its line there,
+/// and only from a beacon stamped [`FORGET_TICKS`] or more after `j` itself
+/// settled — entered the network and stopped being blind
+/// ([`Quiet::trusts_from`]; a partitioned vehicle hears nothing, so it is
+/// blind). So over the [`FORGET_TICKS`] before any tick this vehicle could
+/// give up its chance to stop out of turn, `j` was in the network, on a
+/// path this vehicle watched, before its line, and not partitioned: this
+/// vehicle knows it, not out, and is not released. A vehicle that has not
+/// settled that long relies on nobody's turn; it proves the others flat
+/// out from their beacons, as before the turns.
+#[derive(Debug)]
+pub struct Quiet {
+    /// (zone, route, that route's exit there).
+    scope: Vec<(usize, usize, f64)>,
+    /// Every cell a path of the scope passes through, from its start to
+    /// its exit at the zone.
+    cells: BTreeSet<(i64, i64)>,
+    /// First tick of the present stretch in the network without being
+    /// blind.
+    settled: Option<u64>,
+    /// First tick of the present stretch with every cell of `cells`
+    /// watched.
+    covered: Option<u64>,
+}
+
+impl Quiet {
+    /// For the vehicle on `route` of `road`, whose beacons go to cells of
+    /// side `cell_m`.
+    pub fn new(route: usize, road: &RunRoad, cell_m: f64) -> Self {
+        let scope = release_scope(route, road);
+        let mut cells = BTreeSet::new();
+        let step = cell_m / 4.0;
+        for &(_, r, exit) in &scope {
+            let path = &road.routes[r].path;
+            let end = exit.min(path.length());
+            let n = (end / step).ceil() as usize;
+            for i in 0..=n {
+                let at = path.pose_at((i as f64 * step).min(end)).position;
+                cells.insert(cell_of(at.x, at.y, cell_m));
+            }
+        }
+        Self {
+            scope,
+            cells,
+            settled: None,
+            covered: None,
+        }
+    }
+
+    /// What this agent heard at tick `k`: whether it was `blind`, and the
+    /// cells it watched.
+    pub fn observe(&mut self, k: u64, blind: bool, watched: &BTreeSet<(i64, i64)>) {
+        self.settled = if blind {
+            None
+        } else {
+            self.settled.or(Some(k))
+        };
+        self.covered = if self.cells.is_subset(watched) {
+            self.covered.or(Some(k))
+        } else {
+            None
+        };
+    }
+
+    /// The earliest stamp of a beacon whose binding this agent may rely
+    /// on: [`FORGET_TICKS`] after it settled (never, while it is blind).
+    pub fn trusts_from(&self) -> u64 {
+        self.settled
+            .map_or(u64::MAX, |s| s.saturating_add(FORGET_TICKS))
+    }
+
+    /// Whether this vehicle, bound by its turn, is released from it at
+    /// tick `k`: settled and watching the scope for [`FORGET_TICKS`], and
+    /// every vehicle it knows on a route of the scope out of the zones
+    /// there.
+    pub fn released(&self, k: u64, known: &[Known], p: &Params) -> bool {
+        let long = |since: Option<u64>| since.is_some_and(|s| s + FORGET_TICKS <= k);
+        long(self.settled)
+            && long(self.covered)
+            && known.iter().all(|kn| {
+                let route = kn.beacon.route as usize;
+                let rear = kn.beacon.s - kn.beacon.length.max(p.length_m);
+                self.scope
+                    .iter()
+                    .filter(|(_, r, _)| *r == route)
+                    .all(|(_, _, exit)| rear >= *exit)
+            })
     }
 }
 
@@ -367,161 +504,4 @@ pub fn follow_guard(odom: &Odometry, u: f64, p: &Params) -> f64 {
 }
 
 #[cfg(test)]
-mod tests {
-    use etiquette_common::wire::Beacon;
-
-    use super::*;
-    use crate::test_run as run;
-
-    /// `id` of the demand of `m` at `s` m along its route.
-    fn at(m: &Manifest, id: &VehicleId, s: f64) -> Known {
-        let a = m
-            .demand
-            .iter()
-            .find(|a| a.id == *id)
-            .expect("in the demand");
-        Known {
-            beacon: Beacon {
-                id: id.clone(),
-                k: 100,
-                route: a.route_index as u32,
-                s,
-                v: 3.0,
-                a: 0.0,
-                x: 0.0,
-                y: 0.0,
-                heading: 0.0,
-                length: m.scenario.params.length_m,
-                entered_at: a.time_s,
-                hazard: false,
-            },
-            age: 0,
-            still_since: 100,
-        }
-    }
-
-    /// The last and the second last vehicles of `route` in the demand.
-    fn last_two(m: &Manifest, route: usize) -> (VehicleId, VehicleId) {
-        let mut of: Vec<&VehicleId> = m
-            .demand
-            .iter()
-            .filter(|a| a.route_index == route)
-            .map(|a| &a.id)
-            .collect();
-        let last = of.pop().expect("a vehicle").clone();
-        (last, of.pop().expect("two vehicles").clone())
-    }
-
-    #[test]
-    fn a_bound_head_is_released_once_the_last_vehicle_of_the_other_road_is_out() {
-        let (m, road) = run(
-            include_str!("../../scenarios/cross-paper.toml"),
-            "cross-paper",
-        );
-        let p = m.scenario.params;
-        let exit = road.zones_on(0)[0].member.exit;
-        let mut d = Drained::new(1, &m, &road);
-        assert!(!d.released(&road), "nobody seen out yet");
-        let (last, before) = last_two(&m, 0);
-        // any vehicle but the last, out: not enough (one may come after it)
-        d.observe(&[at(&m, &before, exit + p.length_m + 5.0)], &road, &p);
-        assert!(!d.released(&road));
-        // the last one in the zone, its rear not out yet
-        d.observe(&[at(&m, &last, exit + p.length_m - 0.01)], &road, &p);
-        assert!(!d.released(&road));
-        // its rear past the exit: every vehicle of that road has crossed
-        d.observe(&[at(&m, &last, exit + p.length_m)], &road, &p);
-        assert!(d.released(&road));
-        // and it stays released when that vehicle is forgotten
-        d.observe(&[], &road, &p);
-        assert!(d.released(&road));
-        // the other road's head is not released by its own road's drain
-        let mut other = Drained::new(0, &m, &road);
-        let (own_last, _) = last_two(&m, 1);
-        other.observe(&[at(&m, &last, 1e3), at(&m, &own_last, 1e3)], &road, &p);
-        assert!(other.released(&road));
-        let mut other = Drained::new(0, &m, &road);
-        other.observe(&[at(&m, &last, 1e3)], &road, &p);
-        assert!(!other.released(&road));
-    }
-
-    #[test]
-    fn a_route_of_two_lines_waits_for_the_zones_past_its_line_too() {
-        // hwy06's route 2 meets route 3 at its first line and route 1 at a
-        // later one; a follower behind the bound head may be proven
-        // stoppable through it at the later line, so that zone must be
-        // drained as well before the head is released at the first
-        let (m, road) = run(include_str!("../../scenarios/b3d/hwy06.toml"), "hwy06");
-        let p = m.scenario.params;
-        let zones = road.zones_on(2);
-        let lines: BTreeSet<u64> = zones.iter().map(|z| z.member.line.to_bits()).collect();
-        assert!(lines.len() >= 2, "route 2 has two lines: {zones:?}");
-        let (last3, _) = last_two(&m, 3);
-        let (last1, _) = last_two(&m, 1);
-        let mut d = Drained::new(2, &m, &road);
-        d.observe(&[at(&m, &last3, 1e4)], &road, &p);
-        assert!(
-            !d.released(&road),
-            "route 1 still comes through the later zone"
-        );
-        d.observe(&[at(&m, &last1, 1e4)], &road, &p);
-        assert!(d.released(&road));
-    }
-
-    #[test]
-    fn a_route_that_shares_its_entry_lane_waits_for_the_lanes_other_routes_too() {
-        // jnc02: through, left and right turns share their entry lanes; a
-        // vehicle behind on another route of the lane could be proven
-        // through the bound one at a line of its own route, so the zones
-        // of those routes must be drained as well
-        let (m, road) = run(include_str!("../../scenarios/b3d/jnc02.toml"), "jnc02");
-        let p = m.scenario.params;
-        let lane = |r: usize| -> Vec<usize> {
-            (0..road.routes.len())
-                .filter(|&b| b != r && road.entry_lane(b) == road.entry_lane(r))
-                .collect()
-        };
-        let shared = (0..road.routes.len())
-            .find(|&r| !lane(r).is_empty())
-            .expect("jnc02 has routes that share a lane");
-        let conflicting = |r: usize| -> BTreeSet<usize> {
-            road.zones_on(r)
-                .iter()
-                .flat_map(|z| {
-                    road.points[z.zone]
-                        .members
-                        .iter()
-                        .filter(|om| om.class != z.member.class)
-                        .map(|om| om.route)
-                })
-                .collect()
-        };
-        let own = conflicting(shared);
-        // routes in the way of a lane-mate only, not of this route
-        let lanes: BTreeSet<usize> = lane(shared)
-            .into_iter()
-            .flat_map(conflicting)
-            .filter(|r| !own.contains(r))
-            .collect();
-        assert!(!lanes.is_empty(), "jnc02's lanes split to other conflicts");
-        let out = |routes: &mut dyn Iterator<Item = usize>| -> Vec<Known> {
-            routes
-                .filter_map(|r| m.demand.iter().rfind(|a| a.route_index == r))
-                .map(|a| at(&m, &a.id, 1e4))
-                .collect()
-        };
-        let mut d = Drained::new(shared, &m, &road);
-        d.observe(&out(&mut own.iter().copied()), &road, &p);
-        assert!(
-            !d.released(&road),
-            "its own conflicts are drained, those of its lane-mates are not"
-        );
-        d.observe(&out(&mut lanes.iter().copied()), &road, &p);
-        assert!(d.released(&road));
-        // and everyone out releases it too
-        let mut all = Drained::new(shared, &m, &road);
-        let everyone: Vec<Known> = m.demand.iter().map(|a| at(&m, &a.id, 1e4)).collect();
-        all.observe(&everyone, &road, &p);
-        assert!(all.released(&road));
-    }
-}
+mod tests;
