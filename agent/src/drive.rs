@@ -20,7 +20,7 @@ use etiquette_common::reservation::PROMISE_ACCEL_MPS2;
 use etiquette_common::run::{ClockMode, RouteZone, RunRoad};
 use etiquette_common::shield;
 use etiquette_common::solver::Method;
-use etiquette_common::turns::{Binding, Turns, BIND_MARK_M};
+use etiquette_common::turns::{next_line, Binding, Turns, BIND_MARK_M};
 use etiquette_common::wire::{Announce, Beacon, Command, Message};
 use etiquette_common::{Params, VehicleId};
 use serde_json::json;
@@ -237,6 +237,11 @@ pub async fn run(
     let mut binding = Binding::default();
     let mut drained = guard::Drained::new(route, m, &road);
     let mut quiet = guard::Quiet::new(route, &road, sensing.cell_m);
+    let mut withdrawal = guard::Withdrawal::default();
+    // creeping on to withdraw its binding, and whether its release was
+    // written to the audit
+    let mut withdrawing = false;
+    let mut withdrawn_logged = false;
     // consecutive ticks on which the shield found a standoff of staleness
     let mut stale_for: u64 = 0;
     // consecutive ticks at rest
@@ -624,6 +629,52 @@ pub async fn run(
         // there is proven out or proven stoppable — and, where it has
         // waited at that line, only in its turn
         binding.publish(k, odom.s, &my_zones);
+        withdrawal.publish(k, binding.shows_bound(&my_zones));
+        drained.observe(&known, &road, &p);
+        quiet.observe(k, blind, &watching);
+        // Bound at its next line out of its turn, at a quiet junction:
+        // withdraw the binding by creeping on towards the line, and go
+        // once nobody can still prove it stoppable by its turn
+        // (`guard::Withdrawal`). Standing at an empty junction for its
+        // turn, one arm's head stood 20–56 s in 5 of the 7 stuck runs of
+        // jnc02's goal grid (long drain, at 59466db).
+        let line = next_line(&my_zones, odom.s);
+        let out_of_turn = line.is_some_and(|l| {
+            binding.bound_at(l)
+                && my_zones
+                    .iter()
+                    .filter(|z| (z.member.line - l).abs() < 1e-9)
+                    .any(|z| !turns.in_turn(k, turns.colour(z.zone, z.member.class)))
+        });
+        let room = line.map_or(0.0, |l| l - odom.s);
+        let withdrawn = withdrawal.released(k, guard.lag);
+        let released = drained.released() || withdrawn;
+        let was_withdrawing = withdrawing;
+        withdrawing = out_of_turn
+            && !drained.released()
+            && quiet.quiet(k, &known, &p)
+            && room > guard::WITHDRAW_STOP_M + 0.01
+            && (withdrawing || room >= guard::Withdrawal::room(guard.lag, &p));
+        // (the audit: where it began and ended, and when it was released)
+        if withdrawing != was_withdrawing || (withdrawing && withdrawn && !withdrawn_logged) {
+            let action = match (was_withdrawing, withdrawing) {
+                (false, true) => "start",
+                (true, false) => "stop",
+                _ => "released",
+            };
+            withdrawn_logged = withdrawing && withdrawn;
+            writeln!(
+                faults_out,
+                "{}",
+                json!({"k": k, "t": t, "event": "withdrawal", "action": action, "id": me,
+                       "room_m": room})
+            )?;
+        }
+        if withdrawing {
+            let creep =
+                ((guard::Withdrawal::speed(&p) - odom.v) / dt).clamp(-p.b_max_mps2, p.a_max_mps2);
+            u = if released { u.max(creep) } else { creep };
+        }
         let ahead = next.map_or(&[][..], |i| &my_zones[i..]);
         let to_mark = to_bind && odom.v < CRAWL_MPS;
         // under `--policy announce`: where the others have not said the
@@ -650,9 +701,6 @@ pub async fn run(
                 u = u.max(PROMISE_ACCEL_MPS2);
             }
         }
-        drained.observe(&known, &road, &p);
-        quiet.observe(k, blind, &watching);
-        let released = drained.released() || quiet.released(k, &known, &p);
         let shielded = guard.apply(
             k,
             &odom,
@@ -662,8 +710,8 @@ pub async fn run(
             blind,
             &binding,
             released,
-            quiet.trusts_from(),
             to_mark,
+            withdrawing,
             &unagreed,
         );
         stale_for = if shielded.stale { stale_for + 1 } else { 0 };

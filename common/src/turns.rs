@@ -65,8 +65,11 @@ pub const BIND_TICKS: u64 = 10;
 
 /// How far (m) a vehicle may creep over [`BIND_TICKS`] and still count as
 /// standing still: far more than the creep of a vehicle the shield holds
-/// (µm), far less than any vehicle that is driving covers.
-pub const STILL_M: f64 = 0.05;
+/// (µm), far less than any vehicle that is driving covers. Small enough
+/// that a bound vehicle can show itself unbound by creeping on for a
+/// withdrawal's 12 s within the 0.3 m before its line that its mark leaves
+/// it (about 9 mm: `agent::guard::Withdrawal`); it was 5 cm before that.
+pub const STILL_M: f64 = 0.005;
 
 /// A vehicle counts as waiting at its line only at rest within this far
 /// (m) of it: nearer than any vehicle parks by its order
@@ -363,6 +366,20 @@ impl Binding {
     pub fn bound_at(&self, line: f64) -> bool {
         self.lines.iter().any(|&l| (l - line).abs() < 1e-9)
     }
+
+    /// Whether the beacon it published last shows it bound to the others
+    /// on a route with `zones`: still for [`BIND_TICKS`] up to it, within
+    /// the band before its next line (what the others read off the
+    /// beacons they receive: two beacons a binding's span apart and within
+    /// [`STILL_M`] of each other, whichever of them arrived).
+    pub fn shows_bound(&self, zones: &[RouteZone]) -> bool {
+        match (self.still.front(), self.still.back()) {
+            (Some(&(k1, _)), Some(&(k, s))) => {
+                k1 + BIND_TICKS <= k && next_line(zones, s).is_some_and(|line| in_band(line, s))
+            }
+            _ => false,
+        }
+    }
 }
 
 #[cfg(test)]
@@ -517,7 +534,7 @@ mod tests {
             b.publish(k, mark, zones);
             assert!(!b.bound_at(line), "{k}");
         }
-        b.publish(80 + BIND_TICKS, mark + 0.01, zones);
+        b.publish(80 + BIND_TICKS, mark + 0.8 * STILL_M, zones);
         assert!(b.bound_at(line));
         // creeping on keeps the binding; passing the line ends it
         b.publish(81 + BIND_TICKS, line - 0.1, zones);

@@ -8,6 +8,8 @@
 
 mod support;
 
+use std::path::PathBuf;
+
 use serde_json::Value;
 use support::{etiquette, leftovers, scratch, smoke_run, summary, RUN_DEADLINE};
 
@@ -505,9 +507,15 @@ fn bad_fault_flags_exit_2_naming_the_flag() {
 /// Runs cross-paper with `flags` and checks it safe, never stuck, and
 /// every vehicle out; its summary.
 fn paper_run_completes(name: &str, flags: &[&str]) -> Value {
+    run_completes("scenarios/cross-paper.toml", name, flags).0
+}
+
+/// Runs `scenario` with `flags` and checks it safe, never stuck, and every
+/// vehicle out; its summary and its run directory.
+fn run_completes(scenario: &str, name: &str, flags: &[&str]) -> (Value, PathBuf) {
     let dir = scratch(name);
     let d = dir.to_str().unwrap().to_owned();
-    let mut args = vec!["run", "scenarios/cross-paper.toml", "--out", &d];
+    let mut args = vec!["run", scenario, "--out", &d];
     args.extend_from_slice(flags);
     let out = etiquette(&args, RUN_DEADLINE);
     let s = summary(&dir);
@@ -524,7 +532,7 @@ fn paper_run_completes(name: &str, flags: &[&str]) -> Value {
         "{flags:?}: every vehicle leaves: {s}"
     );
     assert_eq!(s["deadlocks"], 0, "{flags:?}: {s}");
-    s
+    (s, dir)
 }
 
 #[test]
@@ -559,4 +567,39 @@ fn a_head_bound_at_an_empty_junction_goes_once_the_other_road_is_drained() {
     // goes, and nothing stands still for 20 s.
     let s = paper_run_completes("drained", &["--seed", "1", "--delay", "5"]);
     assert!(s["longest_standstill_s"].as_f64().unwrap() < 20.0, "{s}");
+}
+
+#[test]
+fn a_head_bound_at_a_junction_that_emptied_before_it_came_withdraws_and_goes() {
+    // b3d/jnc02, seed 3, delay 5 with jitter 10, a long drain: the east
+    // arm's head came 2.3 s after the north arm's last vehicle had left,
+    // so it never saw that vehicle go, and the drain never released it;
+    // bound, it stood alone at an empty junction for its turn, 32.5 s
+    // (stuck, at 59466db). At a quiet junction it now withdraws its
+    // binding (creeping on until no beacon anybody can still hold shows it
+    // bound) and goes; every vehicle leaves, and the run records it.
+    let (s, dir) = run_completes(
+        "scenarios/b3d/jnc02.toml",
+        "withdraw",
+        &[
+            "--seed",
+            "3",
+            "--delay",
+            "5",
+            "--jitter",
+            "10",
+            "--drain-s",
+            "600",
+        ],
+    );
+    assert!(s["longest_standstill_s"].as_f64().unwrap() < 20.0, "{s}");
+    let events = std::fs::read_to_string(dir.join("events.jsonl")).expect("the run's events");
+    let released = events
+        .lines()
+        .filter(|l| l.contains(r#""event":"withdrawal""#) && l.contains(r#""action":"released""#))
+        .count();
+    assert!(
+        released >= 1,
+        "a head was released by withdrawing its binding"
+    );
 }

@@ -7,7 +7,9 @@ use std::collections::{BTreeMap, BTreeSet};
 use etiquette_common::keys::cell_of;
 use etiquette_common::run::{Manifest, RouteZone, RunRoad};
 use etiquette_common::shield::{self, Bound, Leader, Seen};
-use etiquette_common::turns::{in_band, next_line, Binding, Turns, BIND_MARK_M, BIND_TICKS};
+use etiquette_common::turns::{
+    in_band, next_line, Binding, Turns, BIND_MARK_M, BIND_TICKS, STILL_M,
+};
 use etiquette_common::wire::Odometry;
 use etiquette_common::{Params, VehicleId};
 
@@ -68,17 +70,8 @@ pub struct Shielded {
 
 impl Shield<'_> {
     /// How `kn` is seen at `zone` (when it is of another class than this
-    /// vehicle's `class` there), judged at the moment `k + lag`; its
-    /// binding counts only from a beacon stamped at `trusts_from` or later
-    /// ([`Quiet::trusts_from`]).
-    fn seen(
-        &self,
-        zone: usize,
-        class: usize,
-        kn: &Known,
-        k: u64,
-        trusts_from: u64,
-    ) -> Option<Seen> {
+    /// vehicle's `class` there), judged at the moment `k + lag`.
+    fn seen(&self, zone: usize, class: usize, kn: &Known, k: u64) -> Option<Seen> {
         let route = kn.beacon.route as usize;
         let om = self.road.points[zone].member(route)?;
         if om.class == class {
@@ -89,8 +82,7 @@ impl Shield<'_> {
         // zone's line, the next line on its route
         let waiting = next_line(self.road.zones_on(route), kn.beacon.s)
             .is_some_and(|l| (l - om.line).abs() < 1e-9)
-            && waiting_at(kn, om.line)
-            && stamp >= trusts_from;
+            && waiting_at(kn, om.line);
         Some(Seen {
             line_m: om.line,
             exit_m: om.exit,
@@ -107,14 +99,13 @@ impl Shield<'_> {
 
     /// `kn` as a leader of its file: the nearest stop line ahead of it
     /// before which it is proven stoppable at the moment `k + lag` — flat
-    /// out since its beacon, or by its turn at its next line (from a beacon
-    /// stamped at `trusts_from` or later) — if any.
-    fn leader(&self, kn: &Known, k: u64, trusts_from: u64) -> Option<Leader> {
+    /// out since its beacon, or by its turn at its next line — if any.
+    fn leader(&self, kn: &Known, k: u64) -> Option<Leader> {
         let route = kn.beacon.route as usize;
         let zones = self.road.zones_on(route);
         let (s, stamp) = (kn.beacon.s, kn.beacon.k);
         let next = next_line(zones, s)?;
-        let waiting = waiting_at(kn, next) && stamp >= trusts_from;
+        let waiting = waiting_at(kn, next);
         let mut lines: Vec<&RouteZone> = zones.iter().filter(|z| z.member.line > s).collect();
         lines.sort_by(|a, b| a.member.line.total_cmp(&b.member.line));
         lines.into_iter().find_map(|z| {
@@ -171,11 +162,10 @@ impl Shield<'_> {
     /// the vehicle gives up its last chance to stop before a zone's line
     /// only when every vehicle of another class there is proven out or
     /// stoppable, and, where it is bound by its turn, only in its turn or
-    /// once `released` from it ([`Drained`], [`Quiet`]). Others' bindings
-    /// count only from beacons stamped at `trusts_from` or later
-    /// ([`Quiet::trusts_from`]).
+    /// once `released` from it ([`Drained`], [`Withdrawal`]).
     /// Held, it waits at the standoff — or, when `to_mark`, creeps up to
-    /// [`BIND_MARK_M`] to be bound there.
+    /// [`BIND_MARK_M`] to be bound there, or, when `withdrawing`, creeps on
+    /// towards its line to withdraw its binding ([`Withdrawal`]).
     #[allow(clippy::too_many_arguments)]
     pub fn apply(
         &self,
@@ -187,8 +177,8 @@ impl Shield<'_> {
         blind: bool,
         binding: &Binding,
         released: bool,
-        trusts_from: u64,
         to_mark: bool,
+        withdrawing: bool,
         unagreed: &BTreeMap<usize, Vec<VehicleId>>,
     ) -> Shielded {
         let p = self.p;
@@ -197,7 +187,7 @@ impl Shield<'_> {
         let leaders: Vec<Leader> = known
             .iter()
             .filter(|kn| kn.beacon.id != *self.me)
-            .filter_map(|kn| self.leader(kn, k, trusts_from))
+            .filter_map(|kn| self.leader(kn, k))
             .collect();
         let queue: Vec<(usize, f64)> = known
             .iter()
@@ -209,12 +199,7 @@ impl Shield<'_> {
             let others: Vec<(&VehicleId, Seen)> = known
                 .iter()
                 .filter(|kn| kn.beacon.id != *self.me)
-                .filter_map(|kn| {
-                    Some((
-                        &kn.beacon.id,
-                        self.seen(z.zone, z.member.class, kn, k, trusts_from)?,
-                    ))
-                })
+                .filter_map(|kn| Some((&kn.beacon.id, self.seen(z.zone, z.member.class, kn, k)?)))
                 .collect();
             let seen: Vec<Seen> = others.iter().map(|(_, s)| *s).collect();
             // a standoff: someone unproven who is at rest (waiting for
@@ -240,7 +225,10 @@ impl Shield<'_> {
                 continue;
             }
             let x = z.member.line - odom.s;
-            let held = if to_mark {
+            let held = if withdrawing {
+                shield::hold(x - (WITHDRAW_STOP_M - shield::STOP_MARGIN_M), odom.v, u, p)
+                    .or_else(|| shield::hold_back(x, odom.v, u, p))
+            } else if to_mark {
                 shield::hold(x - (BIND_MARK_M - shield::STOP_MARGIN_M), odom.v, u, p)
                     .or_else(|| shield::hold_back(x, odom.v, u, p))
             } else {
@@ -368,30 +356,79 @@ impl Drained {
     }
 }
 
-/// The release at a quiet junction: a vehicle bound by its turn is released
-/// from it while nobody it could be in the way of is near — every vehicle
-/// it knows on the routes of its [`release_scope`] is out of the zones
-/// there — provided it has heard, for [`FORGET_TICKS`], everything a
-/// vehicle there would beacon: in the network and never blind, its
-/// subscriptions covering every path of the scope from the network's
-/// entrance to the zone. Where [`Drained`] waits to *see* each route's last
-/// vehicle go (and a head that came after it had gone never does), this
-/// needs only that nobody is there now.
+/// A bound vehicle's withdrawal from its binding, by its motion: it creeps
+/// on towards its line, [`STILL_M`] or more every [`BIND_TICKS`], so that
+/// none of its beacons shows it bound any more, and once none has for
+/// [`FORGET_TICKS`] (and the lag of a command), it is released from its
+/// turn. Where [`Drained`] waits to *see* each route's last vehicle go (and
+/// a head that came after it had gone never does), a withdrawal needs
+/// nobody's history.
 ///
 /// Sound under the assumption the sensor's forgetting already rests on
-/// ([`crate::sense::FORGET_TICKS`]): a vehicle in the cells an agent
-/// watches, not partitioned, has some beacon of every [`FORGET_TICKS`]
-/// ticks reach it. A vehicle `j` relies on this one's binding only to give
-/// up its chance to stop at a zone of the scope, before its line there,
-/// and only from a beacon stamped [`FORGET_TICKS`] or more after `j` itself
-/// settled — entered the network and stopped being blind
-/// ([`Quiet::trusts_from`]; a partitioned vehicle hears nothing, so it is
-/// blind). So over the [`FORGET_TICKS`] before any tick this vehicle could
-/// give up its chance to stop out of turn, `j` was in the network, on a
-/// path this vehicle watched, before its line, and not partitioned: this
-/// vehicle knows it, not out, and is not released. A vehicle that has not
-/// settled that long relies on nobody's turn; it proves the others flat
-/// out from their beacons, as before the turns.
+/// ([`crate::sense::FORGET_TICKS`]): a vehicle that is still there has
+/// some beacon of every [`FORGET_TICKS`] ticks reach every agent that
+/// watches it, or that agent forgets it and proves nothing from it at all.
+/// Another vehicle relies on this one's binding only from its freshest
+/// beacon of it, stamped at most [`FORGET_TICKS`] before the moment it
+/// judges; every beacon stamped after the withdrawal began shows this one
+/// unbound (speed is never negative, so two beacons a binding's span apart
+/// are more than [`STILL_M`] apart, whichever of them arrived); so once
+/// [`FORGET_TICKS`] and the lag have passed, nobody can still prove it
+/// stoppable by its turn, and giving up its chance to stop out of turn
+/// breaks no proof. Unbound, it is an ordinary vehicle: it goes only when
+/// it proves every other one out or stoppable. It withdraws only from a
+/// quiet junction ([`Quiet`]), where nobody waits for its turn to pass,
+/// and stops withdrawing as soon as anybody comes: standing still again,
+/// it is bound again.
+#[derive(Debug, Default)]
+pub struct Withdrawal {
+    /// First tick of the present stretch of its published beacons none of
+    /// which shows it bound.
+    unbound_since: Option<u64>,
+}
+
+/// How far (m) before its line a withdrawing vehicle stays able to stop.
+pub const WITHDRAW_STOP_M: f64 = 0.05;
+
+impl Withdrawal {
+    /// Records whether the beacon it publishes at tick `k` shows it bound
+    /// ([`Binding::shows_bound`]).
+    pub fn publish(&mut self, k: u64, shows_bound: bool) {
+        self.unbound_since = if shows_bound {
+            None
+        } else {
+            self.unbound_since.or(Some(k))
+        };
+    }
+
+    /// Whether, at tick `k` with commands `lag` ticks late, nobody can any
+    /// longer prove it stoppable by its turn.
+    pub fn released(&self, k: u64, lag: u64) -> bool {
+        self.unbound_since
+            .is_some_and(|u| k >= u + FORGET_TICKS + 1 + lag)
+    }
+
+    /// The speed (m/s) it creeps at: half as much again as a binding's
+    /// [`STILL_M`] over [`BIND_TICKS`].
+    pub fn speed(p: &Params) -> f64 {
+        1.5 * STILL_M / (BIND_TICKS as f64 * p.tick_s)
+    }
+
+    /// The room (m before its line) it needs to start: the creep until it
+    /// is released, a binding's span more, and [`WITHDRAW_STOP_M`].
+    pub fn room(lag: u64, p: &Params) -> f64 {
+        let ticks = FORGET_TICKS + 1 + lag + 2 * BIND_TICKS;
+        Self::speed(p) * ticks as f64 * p.tick_s + WITHDRAW_STOP_M
+    }
+}
+
+/// A junction quiet for a bound vehicle: every vehicle it knows on the
+/// routes of its [`release_scope`] is out of the zones there, and it has
+/// heard, for [`FORGET_TICKS`], everything a vehicle there would beacon —
+/// in the network and never blind, its subscriptions covering every path
+/// of the scope from the network's entrance to the zone. Where it is quiet,
+/// nobody waits for its turn, and it may withdraw its binding
+/// ([`Withdrawal`]); liveness only, never safety.
 #[derive(Debug)]
 pub struct Quiet {
     /// (zone, route, that route's exit there).
@@ -446,18 +483,10 @@ impl Quiet {
         };
     }
 
-    /// The earliest stamp of a beacon whose binding this agent may rely
-    /// on: [`FORGET_TICKS`] after it settled (never, while it is blind).
-    pub fn trusts_from(&self) -> u64 {
-        self.settled
-            .map_or(u64::MAX, |s| s.saturating_add(FORGET_TICKS))
-    }
-
-    /// Whether this vehicle, bound by its turn, is released from it at
-    /// tick `k`: settled and watching the scope for [`FORGET_TICKS`], and
-    /// every vehicle it knows on a route of the scope out of the zones
-    /// there.
-    pub fn released(&self, k: u64, known: &[Known], p: &Params) -> bool {
+    /// Whether the junction is quiet at tick `k`: settled and watching the
+    /// scope for [`FORGET_TICKS`], and every vehicle it knows on a route of
+    /// the scope out of the zones there.
+    pub fn quiet(&self, k: u64, known: &[Known], p: &Params) -> bool {
         let long = |since: Option<u64>| since.is_some_and(|s| s + FORGET_TICKS <= k);
         long(self.settled)
             && long(self.covered)

@@ -161,7 +161,7 @@ fn everyone_out(m: &Manifest) -> Vec<Known> {
 }
 
 #[test]
-fn a_quiet_junction_releases_only_after_hearing_it_long_enough() {
+fn a_junction_is_quiet_only_after_hearing_it_long_enough() {
     let (m, road) = run(
         include_str!("../../../scenarios/cross-paper.toml"),
         "cross-paper",
@@ -171,17 +171,11 @@ fn a_quiet_junction_releases_only_after_hearing_it_long_enough() {
     let mut q = Quiet::new(1, &road, cell_m);
     let all: BTreeSet<(i64, i64)> = q.cells.iter().copied().collect();
     assert!(!all.is_empty(), "route 0's path to its zone has cells");
-    assert_eq!(
-        q.trusts_from(),
-        u64::MAX,
-        "trusts no binding before it hears"
-    );
     // heard from tick 10 on, every cell of the other road watched
     for k in 10..=110 {
         q.observe(k, false, &all);
-        assert_eq!(q.trusts_from(), 10 + FORGET_TICKS);
         assert_eq!(
-            q.released(k, &[], &p),
+            q.quiet(k, &[], &p),
             k >= 10 + FORGET_TICKS,
             "tick {k}: quiet for {} ticks",
             k - 10
@@ -201,30 +195,28 @@ fn a_quiet_junction_releases_only_after_hearing_it_long_enough() {
     let before = at(&m, &id(0), exit + p.length_m - 0.01);
     let out = at(&m, &id(0), exit + p.length_m);
     let own = at(&m, &id(1), 0.0);
-    assert!(!q.released(110, &[before], &p));
-    assert!(q.released(110, &[out, own], &p));
+    assert!(!q.quiet(110, &[before], &p));
+    assert!(q.quiet(110, &[out, own], &p));
     // blind for a tick: it has to hear for as long again
     q.observe(111, true, &all);
-    assert_eq!(q.trusts_from(), u64::MAX);
-    assert!(!q.released(111, &[], &p));
+    assert!(!q.quiet(111, &[], &p));
     for k in 112..212 {
         q.observe(k, false, &all);
-        assert!(!q.released(k, &[], &p), "tick {k}");
+        assert!(!q.quiet(k, &[], &p), "tick {k}");
     }
     q.observe(212, false, &all);
-    assert!(q.released(212, &[], &p));
+    assert!(q.quiet(212, &[], &p));
     // a cell of the scope not watched: it might not have heard
     // somebody there
     let mut short = all.clone();
     let first = *short.iter().next().expect("a cell");
     short.remove(&first);
     q.observe(213, false, &short);
-    assert!(!q.released(213, &[], &p));
-    assert_eq!(q.trusts_from(), 112 + FORGET_TICKS, "still hearing");
+    assert!(!q.quiet(213, &[], &p));
 }
 
 #[test]
-fn a_quiet_release_covers_the_lanes_other_routes_on_jnc02() {
+fn a_quiet_junction_covers_the_lanes_other_routes_on_jnc02() {
     // the same scope as the drain's: on jnc02 a head's lane-mates turn
     // across every other arm, so a vehicle anywhere on another arm
     // before its zones holds it
@@ -235,13 +227,13 @@ fn a_quiet_release_covers_the_lanes_other_routes_on_jnc02() {
     for k in 0..=FORGET_TICKS {
         q.observe(k, false, &cells);
     }
-    assert!(q.released(FORGET_TICKS, &everyone_out(&m), &p));
+    assert!(q.quiet(FORGET_TICKS, &everyone_out(&m), &p));
     let lane = road.entry_lane(0);
     for a in &m.demand {
         let just_in = at(&m, &a.id, 0.5);
         let mine = road.entry_lane(a.route_index) == lane;
         assert_eq!(
-            q.released(FORGET_TICKS, &[just_in], &p),
+            q.quiet(FORGET_TICKS, &[just_in], &p),
             mine,
             "a vehicle entering route {} (own lane: {mine})",
             a.route_index
@@ -250,74 +242,64 @@ fn a_quiet_release_covers_the_lanes_other_routes_on_jnc02() {
 }
 
 #[test]
-fn a_binding_counts_only_from_a_beacon_the_agent_has_settled_long_enough_for() {
-    // cross-paper: this vehicle on route 0 drives at its line; the
-    // other road's head is bound at its own, heard 20 ticks late, out
-    // of its turn. Its binding proves it stoppable, so the shield lets
-    // this one go — unless the beacon is older than this agent's
-    // settling allows.
-    let (m, road) = run(
-        include_str!("../../../scenarios/cross-paper.toml"),
-        "cross-paper",
-    );
+fn a_withdrawal_releases_only_once_no_beacon_for_the_forgetting_span_shows_it_bound() {
+    let lag = 1;
+    let mut w = Withdrawal::default();
+    assert!(!w.released(1000, lag), "never unbound");
+    for k in 0..50 {
+        w.publish(k, true);
+    }
+    // unbound from tick 50 on: released once every beacon a vehicle could
+    // still know it by, with the command's lag, is one of those
+    for k in 50..400 {
+        w.publish(k, false);
+        assert_eq!(
+            w.released(k, lag),
+            k >= 50 + FORGET_TICKS + 1 + lag,
+            "tick {k}"
+        );
+    }
+    // standing still again, bound again: the release ends at once
+    w.publish(400, true);
+    assert!(!w.released(400, lag));
+    w.publish(401, false);
+    assert!(!w.released(401 + FORGET_TICKS, lag));
+    assert!(w.released(401 + FORGET_TICKS + 1 + lag, lag));
+}
+
+#[test]
+fn a_withdrawing_vehicle_shows_itself_unbound_within_the_room_it_has() {
+    // the creep moves it more than STILL_M over every binding's span, and
+    // the whole withdrawal fits between its mark and its line
+    let (m, road) = run(include_str!("../../../scenarios/b3d/jnc02.toml"), "jnc02");
     let p = m.scenario.params;
-    let turns = Turns::new(&road);
-    let zone = road.zones_on(1)[0];
-    let colour = turns.colour(zone.zone, zone.member.class);
-    // a tick just before the other head's turn begins
-    let k = turns.next_start(2 * TURN_CYCLE_TICKS, colour) - 5;
-    let me = m
-        .demand
-        .iter()
-        .find(|a| a.route_index == 0)
-        .expect("route 0");
-    let other = m
-        .demand
-        .iter()
-        .find(|a| a.route_index == 1)
-        .expect("route 1");
-    let mut head = at(&m, &other.id, zone.member.line - BIND_MARK_M);
-    head.beacon.k = k - 20;
-    head.beacon.v = 0.0;
-    head.still_since = k - 20 - 2 * BIND_TICKS;
-    head.age = 19;
-    let line = road.zones_on(0)[0].member.line;
-    let odom = Odometry {
-        k,
-        s: line - 2.5,
-        v: 2.0,
-        a: 0.0,
-        done: false,
-        lead: None,
-    };
-    let shield = Shield {
-        me: &me.id,
-        road: &road,
-        turns: &turns,
-        lag: 1,
-        p: &p,
-    };
-    let go = |trusts_from: u64| {
-        shield.apply(
-            k,
-            &odom,
-            p.a_max_mps2,
-            road.zones_on(0),
-            std::slice::from_ref(&head),
-            false,
-            &Binding::default(),
-            false,
-            trusts_from,
-            false,
-            &BTreeMap::new(),
-        )
-    };
-    let trusted = go(head.beacon.k);
-    assert!(trusted.holds.is_empty(), "proven by its turn: {trusted:?}");
-    let untrusted = go(head.beacon.k + 1);
-    assert_eq!(
-        untrusted.holds.first().map(|h| h.unproven.clone()),
-        Some(vec![other.id.clone()]),
-        "{untrusted:?}"
-    );
+    let v = Withdrawal::speed(&p);
+    assert!(v * BIND_TICKS as f64 * p.tick_s > STILL_M);
+    for lag in [1, 3] {
+        let room = Withdrawal::room(lag, &p);
+        assert!(room < BIND_MARK_M, "lag {lag}: {room} m from the line");
+    }
+    // a vehicle creeping at that speed before its line is shown unbound
+    // from a binding's span on; standing, it is bound again
+    let zones = road.zones_on(0);
+    let line = zones[0].member.line;
+    let mut b = Binding::default();
+    let mut s = line - BIND_MARK_M;
+    for k in 0..20 {
+        b.publish(k, s, zones);
+    }
+    assert!(b.shows_bound(zones) && b.bound_at(line));
+    for k in 20..150 {
+        s += v * p.tick_s;
+        b.publish(k, s, zones);
+        if k >= 20 + BIND_TICKS {
+            assert!(!b.shows_bound(zones), "tick {k}: a binding's span of creep");
+        }
+        assert!(b.bound_at(line), "its own latch holds until it passes");
+    }
+    assert!(line - s > WITHDRAW_STOP_M);
+    for k in 150..150 + BIND_TICKS {
+        b.publish(k, s, zones);
+    }
+    assert!(b.shows_bound(zones));
 }
