@@ -342,17 +342,27 @@ pub async fn run(
         let through = chain
             .last()
             .map(|z| k + guard::ticks_to_drive(z.member.exit + p.length_m - odom.s, odom.v, &p));
-        let barred: Vec<(usize, f64)> = known
+        let barred: Vec<(usize, f64, f64)> = known
             .iter()
             .filter(|kn| kn.beacon.id != me)
             .filter(|kn| {
                 through.is_some_and(|th| guard.barred_until(kn, k).is_some_and(|until| until > th))
             })
-            .map(|kn| (kn.beacon.route as usize, kn.beacon.entered_at))
+            .map(|kn| (kn.beacon.route as usize, kn.beacon.entered_at, kn.beacon.s))
             .collect();
+        // (and every vehicle queued in one file behind it, on its route or
+        // another of its lane: jnc02's south-through queued behind a
+        // south-left head bound at its line came first in the west arm's
+        // order, and the west head waited for it by its order for 48 s)
         let held_by_turn = |kn: &Known| {
-            barred.iter().any(|&(route, entered)| {
-                kn.beacon.route as usize == route && kn.beacon.entered_at >= entered
+            let r = kn.beacon.route as usize;
+            barred.iter().any(|&(route, entered, s)| {
+                kn.beacon.entered_at >= entered
+                    && (r == route
+                        || (road.entry_lane(r) == road.entry_lane(route)
+                            && road
+                                .one_file_until(r, route)
+                                .is_some_and(|until| s <= until)))
             })
         };
         let mut snapshot: Vec<Observed> = known
@@ -647,13 +657,71 @@ pub async fn run(
                     .any(|z| !turns.in_turn(k, turns.colour(z.zone, z.member.class)))
         });
         let room = line.map_or(0.0, |l| l - odom.s);
+        // Not into a chain it could not leave: a vehicle ahead of it in its
+        // lane whose next line is further on may still stop there, and
+        // stopped there it would leave this one standing past its own
+        // line, inside its zones. On jnc02 a right turn's line is 8 m
+        // before the through line of the lane it shares: a right-turner
+        // queued behind a through head bound at its line stood inside its
+        // first zone, the left turn it merges with could prove it neither
+        // out nor stoppable, and every vehicle stood for 21 s (drop 0.7,
+        // delay 5, seed 1, long drain). So it keeps its chance to stop
+        // before its line until that vehicle has passed its own.
+        let boxed = match (chain.first(), &own_last) {
+            (Some(h), Some(own)) => known.iter().any(|kn| {
+                let r = kn.beacon.route as usize;
+                (kn.beacon.entered_at, &kn.beacon.id) < (own.entered_at, &me)
+                    && road.entry_lane(r) == road.entry_lane(route)
+                    && next_line(road.zones_on(r), kn.beacon.s).is_some_and(|l| {
+                        l <= road.one_file_until(route, r).unwrap_or(f64::NEG_INFINITY)
+                            && l - kn.beacon.length.max(p.length_m) - p.gap_min_m > h.member.line
+                    })
+            }),
+            _ => false,
+        };
+        // Bound heads of other arms, each out of its turn, while a block
+        // that none of theirs is runs on (nobody at all on its arm): the
+        // one whose turn comes last withdraws, and goes proving the others
+        // by theirs; the others keep their bindings (a tie goes by
+        // `entered_at`, then id). Two arms' heads stood 20–27 s so on
+        // jnc02 (drop 0 delay 5 seed 1, drop 0.7 delay 5 seed 1, 600 s
+        // drain). Vehicles queued in one file behind such a head wait with
+        // it.
+        let my_turn = line.and_then(|l| {
+            my_zones
+                .iter()
+                .filter(|z| (z.member.line - l).abs() < 1e-9)
+                .map(|z| turns.next_start(k + guard.lag, turns.colour(z.zone, z.member.class)))
+                .max()
+        });
+        let waiting: Vec<(u64, f64, &Known)> = known
+            .iter()
+            .filter(|kn| kn.beacon.id != me)
+            .filter_map(|kn| Some((guard.barred_until(kn, k)?, kn.beacon.entered_at, kn)))
+            .collect();
+        let own_entered = own_last.as_ref().map_or(f64::INFINITY, |b| b.entered_at);
+        let waits_sooner = |kn: &Known| {
+            let Some(mine) = my_turn else { return false };
+            waiting.iter().any(|&(until, entered, w)| {
+                let sooner = (until, entered, &w.beacon.id) < (mine, own_entered, &me);
+                let wr = w.beacon.route as usize;
+                let behind = w.beacon.id == kn.beacon.id
+                    || (kn.beacon.entered_at > entered
+                        && road.entry_lane(kn.beacon.route as usize) == road.entry_lane(wr)
+                        && road
+                            .one_file_until(kn.beacon.route as usize, wr)
+                            .is_some_and(|until_m| w.beacon.s <= until_m));
+                sooner && behind
+            })
+        };
         let withdrawn = withdrawal.released(k, guard.lag);
         let released = drained.released() || withdrawn;
         let was_withdrawing = withdrawing;
         withdrawing = out_of_turn
+            && !boxed
             && !drained.released()
-            && quiet.quiet(k, &known, &p)
-            && room > guard::WITHDRAW_STOP_M + 0.01
+            && quiet.quiet(k, &known, &p, |kn| waits_sooner(kn))
+            && room > guard::WITHDRAW_STOP_M
             && (withdrawing || room >= guard::Withdrawal::room(guard.lag, &p));
         // (the audit: where it began and ended, and when it was released)
         if withdrawing != was_withdrawing || (withdrawing && withdrawn && !withdrawn_logged) {
@@ -674,6 +742,18 @@ pub async fn run(
             let creep =
                 ((guard::Withdrawal::speed(&p) - odom.v) / dt).clamp(-p.b_max_mps2, p.a_max_mps2);
             u = if released { u.max(creep) } else { creep };
+        }
+        if let (true, Some(h)) = (boxed, chain.first()) {
+            let x = h.member.line - odom.s;
+            let held = if to_bind {
+                shield::hold(x - (BIND_MARK_M - shield::STOP_MARGIN_M), odom.v, u, &p)
+                    .or_else(|| shield::hold_back(x, odom.v, u, &p))
+            } else {
+                shield::hold_back(x, odom.v, u, &p)
+            };
+            if let Some(held) = held {
+                u = u.min(held);
+            }
         }
         let ahead = next.map_or(&[][..], |i| &my_zones[i..]);
         let to_mark = to_bind && odom.v < CRAWL_MPS;

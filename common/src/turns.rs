@@ -64,12 +64,15 @@ use crate::run::{RouteZone, RunRoad};
 pub const BIND_TICKS: u64 = 10;
 
 /// How far (m) a vehicle may creep over [`BIND_TICKS`] and still count as
-/// standing still: far more than the creep of a vehicle the shield holds
-/// (µm), far less than any vehicle that is driving covers. Small enough
-/// that a bound vehicle can show itself unbound by creeping on for a
-/// withdrawal's 12 s within the 0.3 m before its line that its mark leaves
-/// it (about 9 mm: `agent::guard::Withdrawal`); it was 5 cm before that.
-pub const STILL_M: f64 = 0.005;
+/// standing still: more than twice the creep of a vehicle the shield holds
+/// at rest (under 0.2 mm in all: `shield::hold`), far less than any
+/// vehicle that is driving covers. Small enough that a bound vehicle can
+/// show itself unbound by creeping on slower than
+/// [`crate::shield::REST_MPS`] — at rest, so stoppable wherever it is
+/// before its line, as a bound vehicle must stay — for a withdrawal's 12 s
+/// within the room any bound vehicle has (about 9 mm:
+/// `agent::guard::Withdrawal`). It was 5 cm before withdrawals.
+pub const STILL_M: f64 = 0.0005;
 
 /// A vehicle counts as waiting at its line only at rest within this far
 /// (m) of it: nearer than any vehicle parks by its order

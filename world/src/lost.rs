@@ -1,7 +1,7 @@
 //! Vehicles whose agent is lost: how the world drives them, and which
 //! vehicles are stopped behind them.
 
-use etiquette_common::shield::{self, STOP_MARGIN_M};
+use etiquette_common::shield;
 use etiquette_common::wire::Lead;
 
 use crate::{Status, Vehicle, STILL_MPS};
@@ -55,7 +55,6 @@ pub(crate) fn lost_vehicle_accel(
 /// What the route asks of a lost vehicle: stop before the next zone's line,
 /// or, past it, go on through.
 fn route_accel(v: &Vehicle, p: &etiquette_common::Params) -> f64 {
-    let stop = v.state.v * v.state.v / (2.0 * p.b_max_mps2);
     let keep_going = ((p.v_cross_mps - v.state.v) / p.tick_s).clamp(0.0, p.a_max_mps2);
     match v.zones.iter().find(|z| !z.3) {
         Some(&(_, m, _, _)) => {
@@ -65,7 +64,11 @@ fn route_accel(v: &Vehicle, p: &etiquette_common::Params) -> f64 {
             } else {
                 m.entry
             };
-            if v.state.s >= line || v.state.s + stop > line - STOP_MARGIN_M {
+            // (stoppable as the shield judges it: with its margin, or at
+            // rest before the line; driven through from rest within the
+            // margin, a lost vehicle that others proved stoppable — bound
+            // by its turn, or resting there — would break their proofs)
+            if v.state.s >= line || !shield::stoppable(line - v.state.s, v.state.v, p) {
                 keep_going
             } else {
                 -p.b_max_mps2
@@ -161,6 +164,34 @@ mod tests {
             &p0,
         );
         assert!(lost.state.v > 0.0);
+    }
+
+    #[test]
+    fn a_lost_vehicle_at_rest_within_its_margin_stays_before_its_line() {
+        // at rest 0.15 m before its line — where a late hold leaves a
+        // vehicle, and where others prove it stoppable (at rest, bound by
+        // its turn) — it is held there; moving and unable to stop with the
+        // margin, it goes on through
+        let p = etiquette_common::Params::default();
+        let member = etiquette_common::consensus::Member {
+            route: 0,
+            at: 12.0,
+            class: 0,
+            entry: 10.0,
+            exit: 15.0,
+            line: 10.0,
+            clear: 20.0,
+        };
+        let mut lost = vehicle("lost", 0, 9.85, 0.0, Status::Lost);
+        lost.zones = vec![(0, member, false, false)];
+        assert_eq!(route_accel(&lost, &p), -p.b_max_mps2);
+        lost.state.v = 1e-6;
+        assert_eq!(route_accel(&lost, &p), -p.b_max_mps2);
+        lost.state.v = 1.0;
+        assert!(route_accel(&lost, &p) >= 0.0);
+        // well before its line, moving: it stops
+        lost.state.s = 2.0;
+        assert_eq!(route_accel(&lost, &p), -p.b_max_mps2);
     }
 
     #[test]

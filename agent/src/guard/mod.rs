@@ -226,8 +226,13 @@ impl Shield<'_> {
             }
             let x = z.member.line - odom.s;
             let held = if withdrawing {
-                shield::hold(x - (WITHDRAW_STOP_M - shield::STOP_MARGIN_M), odom.v, u, p)
-                    .or_else(|| shield::hold_back(x, odom.v, u, p))
+                // at rest (below REST_MPS) it is stoppable anywhere before
+                // its line; the creep keeps it there
+                let creep = Withdrawal::speed(p);
+                let stop = shield::hold_back(x, odom.v, u, p);
+                (x > WITHDRAW_STOP_M)
+                    .then(|| u.min((creep - odom.v) / p.tick_s))
+                    .or(stop)
             } else if to_mark {
                 shield::hold(x - (BIND_MARK_M - shield::STOP_MARGIN_M), odom.v, u, p)
                     .or_else(|| shield::hold_back(x, odom.v, u, p))
@@ -357,8 +362,10 @@ impl Drained {
 }
 
 /// A bound vehicle's withdrawal from its binding, by its motion: it creeps
-/// on towards its line, [`STILL_M`] or more every [`BIND_TICKS`], so that
-/// none of its beacons shows it bound any more, and once none has for
+/// on towards its line, [`STILL_M`] and half as much again every
+/// [`BIND_TICKS`] but slower than [`shield::REST_MPS`] — at rest, so
+/// stoppable wherever it is before its line, as its binding requires — so
+/// that none of its beacons shows it bound any more; once none has for
 /// [`FORGET_TICKS`] (and the lag of a command), it is released from its
 /// turn. Where [`Drained`] waits to *see* each route's last vehicle go (and
 /// a head that came after it had gone never does), a withdrawal needs
@@ -368,18 +375,20 @@ impl Drained {
 /// ([`crate::sense::FORGET_TICKS`]): a vehicle that is still there has
 /// some beacon of every [`FORGET_TICKS`] ticks reach every agent that
 /// watches it, or that agent forgets it and proves nothing from it at all.
-/// Another vehicle relies on this one's binding only from its freshest
-/// beacon of it, stamped at most [`FORGET_TICKS`] before the moment it
-/// judges; every beacon stamped after the withdrawal began shows this one
-/// unbound (speed is never negative, so two beacons a binding's span apart
-/// are more than [`STILL_M`] apart, whichever of them arrived); so once
-/// [`FORGET_TICKS`] and the lag have passed, nobody can still prove it
+/// Another vehicle proves this one stoppable by its turn only from its
+/// freshest beacon of it (`Known`), stamped at most [`FORGET_TICKS`] before
+/// its snapshot; every beacon stamped after the withdrawal began shows this
+/// one unbound (speed is never negative, so two beacons a binding's span
+/// apart are more than [`STILL_M`] apart, whichever of them arrived); so
+/// once [`FORGET_TICKS`] and the lag have passed, nobody can still prove it
 /// stoppable by its turn, and giving up its chance to stop out of turn
-/// breaks no proof. Unbound, it is an ordinary vehicle: it goes only when
-/// it proves every other one out or stoppable. It withdraws only from a
-/// quiet junction ([`Quiet`]), where nobody waits for its turn to pass,
-/// and stops withdrawing as soon as anybody comes: standing still again,
-/// it is bound again.
+/// breaks no proof. Until then it never gives that chance up: creeping
+/// below [`shield::REST_MPS`] it counts as at rest, and the shield holds it
+/// as it holds any bound vehicle out of its turn. Unbound, it is an
+/// ordinary vehicle: it goes only when it proves every other one out or
+/// stoppable. It withdraws only from a quiet junction ([`Quiet`]), where
+/// nobody waits for its turn to pass, and stops as soon as anybody comes:
+/// standing still again, it is bound again.
 #[derive(Debug, Default)]
 pub struct Withdrawal {
     /// First tick of the present stretch of its published beacons none of
@@ -387,8 +396,8 @@ pub struct Withdrawal {
     unbound_since: Option<u64>,
 }
 
-/// How far (m) before its line a withdrawing vehicle stays able to stop.
-pub const WITHDRAW_STOP_M: f64 = 0.05;
+/// How far (m) before its line a withdrawing vehicle stops creeping.
+pub const WITHDRAW_STOP_M: f64 = 0.01;
 
 impl Withdrawal {
     /// Records whether the beacon it publishes at tick `k` shows it bound
@@ -408,8 +417,8 @@ impl Withdrawal {
             .is_some_and(|u| k >= u + FORGET_TICKS + 1 + lag)
     }
 
-    /// The speed (m/s) it creeps at: half as much again as a binding's
-    /// [`STILL_M`] over [`BIND_TICKS`].
+    /// The speed (m/s) it creeps at: [`STILL_M`] and half as much again
+    /// over [`BIND_TICKS`].
     pub fn speed(p: &Params) -> f64 {
         1.5 * STILL_M / (BIND_TICKS as f64 * p.tick_s)
     }
@@ -485,18 +494,27 @@ impl Quiet {
 
     /// Whether the junction is quiet at tick `k`: settled and watching the
     /// scope for [`FORGET_TICKS`], and every vehicle it knows on a route of
-    /// the scope out of the zones there.
-    pub fn quiet(&self, k: u64, known: &[Known], p: &Params) -> bool {
+    /// the scope out of the zones there, or one that `waits` says waits for
+    /// a turn that comes before this vehicle's.
+    pub fn quiet(
+        &self,
+        k: u64,
+        known: &[Known],
+        p: &Params,
+        waits: impl Fn(&Known) -> bool,
+    ) -> bool {
         let long = |since: Option<u64>| since.is_some_and(|s| s + FORGET_TICKS <= k);
         long(self.settled)
             && long(self.covered)
             && known.iter().all(|kn| {
                 let route = kn.beacon.route as usize;
                 let rear = kn.beacon.s - kn.beacon.length.max(p.length_m);
-                self.scope
+                let out = self
+                    .scope
                     .iter()
                     .filter(|(_, r, _)| *r == route)
-                    .all(|(_, _, exit)| rear >= *exit)
+                    .all(|(_, _, exit)| rear >= *exit);
+                out || waits(kn)
             })
     }
 }

@@ -175,7 +175,7 @@ fn a_junction_is_quiet_only_after_hearing_it_long_enough() {
     for k in 10..=110 {
         q.observe(k, false, &all);
         assert_eq!(
-            q.quiet(k, &[], &p),
+            q.quiet(k, &[], &p, |_| false),
             k >= 10 + FORGET_TICKS,
             "tick {k}: quiet for {} ticks",
             k - 10
@@ -195,24 +195,24 @@ fn a_junction_is_quiet_only_after_hearing_it_long_enough() {
     let before = at(&m, &id(0), exit + p.length_m - 0.01);
     let out = at(&m, &id(0), exit + p.length_m);
     let own = at(&m, &id(1), 0.0);
-    assert!(!q.quiet(110, &[before], &p));
-    assert!(q.quiet(110, &[out, own], &p));
+    assert!(!q.quiet(110, &[before], &p, |_| false));
+    assert!(q.quiet(110, &[out, own], &p, |_| false));
     // blind for a tick: it has to hear for as long again
     q.observe(111, true, &all);
-    assert!(!q.quiet(111, &[], &p));
+    assert!(!q.quiet(111, &[], &p, |_| false));
     for k in 112..212 {
         q.observe(k, false, &all);
-        assert!(!q.quiet(k, &[], &p), "tick {k}");
+        assert!(!q.quiet(k, &[], &p, |_| false), "tick {k}");
     }
     q.observe(212, false, &all);
-    assert!(q.quiet(212, &[], &p));
+    assert!(q.quiet(212, &[], &p, |_| false));
     // a cell of the scope not watched: it might not have heard
     // somebody there
     let mut short = all.clone();
     let first = *short.iter().next().expect("a cell");
     short.remove(&first);
     q.observe(213, false, &short);
-    assert!(!q.quiet(213, &[], &p));
+    assert!(!q.quiet(213, &[], &p, |_| false));
 }
 
 #[test]
@@ -227,13 +227,13 @@ fn a_quiet_junction_covers_the_lanes_other_routes_on_jnc02() {
     for k in 0..=FORGET_TICKS {
         q.observe(k, false, &cells);
     }
-    assert!(q.quiet(FORGET_TICKS, &everyone_out(&m), &p));
+    assert!(q.quiet(FORGET_TICKS, &everyone_out(&m), &p, |_| false));
     let lane = road.entry_lane(0);
     for a in &m.demand {
         let just_in = at(&m, &a.id, 0.5);
         let mine = road.entry_lane(a.route_index) == lane;
         assert_eq!(
-            q.quiet(FORGET_TICKS, &[just_in], &p),
+            q.quiet(FORGET_TICKS, &[just_in], &p, |_| false),
             mine,
             "a vehicle entering route {} (own lane: {mine})",
             a.route_index
@@ -275,9 +275,16 @@ fn a_withdrawing_vehicle_shows_itself_unbound_within_the_room_it_has() {
     let p = m.scenario.params;
     let v = Withdrawal::speed(&p);
     assert!(v * BIND_TICKS as f64 * p.tick_s > STILL_M);
+    // creeping, it counts as at rest: stoppable wherever it is before its
+    // line, so it never gives up its chance to stop before it is released
+    assert!(v < shield::REST_MPS);
+    assert!(shield::stoppable(WITHDRAW_STOP_M, v, &p));
     for lag in [1, 3] {
         let room = Withdrawal::room(lag, &p);
-        assert!(room < BIND_MARK_M, "lag {lag}: {room} m from the line");
+        assert!(
+            room < 0.1 * BIND_MARK_M,
+            "lag {lag}: {room} m from the line"
+        );
     }
     // a vehicle creeping at that speed before its line is shown unbound
     // from a binding's span on; standing, it is bound again
