@@ -673,8 +673,14 @@ pub async fn run(
                 (kn.beacon.entered_at, &kn.beacon.id) < (own.entered_at, &me)
                     && road.entry_lane(r) == road.entry_lane(route)
                     && next_line(road.zones_on(r), kn.beacon.s).is_some_and(|l| {
-                        l <= road.one_file_until(route, r).unwrap_or(f64::NEG_INFINITY)
-                            && l - kn.beacon.length.max(p.length_m) - p.gap_min_m > h.member.line
+                        l <= road.one_file_until(route, r).unwrap_or(f64::NEG_INFINITY) && {
+                            // where this one would stop behind it: past
+                            // its line and not clear of its zones
+                            let behind = l - kn.beacon.length.max(p.length_m) - p.gap_min_m;
+                            let clear =
+                                chain.last().map_or(h.member.exit, |z| z.member.exit) + p.length_m;
+                            behind > h.member.line && behind < clear
+                        }
                     })
             }),
             _ => false,
@@ -722,7 +728,7 @@ pub async fn run(
             && !drained.released()
             && quiet.quiet(k, &known, &p, |kn| waits_sooner(kn))
             && room > guard::WITHDRAW_STOP_M
-            && (withdrawing || room >= guard::Withdrawal::room(guard.lag, &p));
+            && guard::Withdrawal::room(guard.lag, &p).is_some_and(|r| withdrawing || room >= r);
         // (the audit: where it began and ended, and when it was released)
         if withdrawing != was_withdrawing || (withdrawing && withdrawn && !withdrawn_logged) {
             let action = match (was_withdrawing, withdrawing) {
@@ -738,9 +744,10 @@ pub async fn run(
                        "room_m": room})
             )?;
         }
-        if withdrawing {
-            let creep =
-                ((guard::Withdrawal::speed(&p) - odom.v) / dt).clamp(-p.b_max_mps2, p.a_max_mps2);
+        if let (true, Some(creep)) = (
+            withdrawing,
+            guard::Withdrawal::command(odom.v, guard.lag, &p),
+        ) {
             u = if released { u.max(creep) } else { creep };
         }
         if let (true, Some(h)) = (boxed, chain.first()) {

@@ -228,10 +228,10 @@ impl Shield<'_> {
             let held = if withdrawing {
                 // at rest (below REST_MPS) it is stoppable anywhere before
                 // its line; the creep keeps it there
-                let creep = Withdrawal::speed(p);
                 let stop = shield::hold_back(x, odom.v, u, p);
-                (x > WITHDRAW_STOP_M)
-                    .then(|| u.min((creep - odom.v) / p.tick_s))
+                Withdrawal::command(odom.v, self.lag, p)
+                    .filter(|_| x > WITHDRAW_STOP_M)
+                    .map(|creep| u.min(creep))
                     .or(stop)
             } else if to_mark {
                 shield::hold(x - (BIND_MARK_M - shield::STOP_MARGIN_M), odom.v, u, p)
@@ -418,16 +418,36 @@ impl Withdrawal {
     }
 
     /// The speed (m/s) it creeps at: [`STILL_M`] and half as much again
-    /// over [`BIND_TICKS`].
-    pub fn speed(p: &Params) -> f64 {
-        1.5 * STILL_M / (BIND_TICKS as f64 * p.tick_s)
+    /// over [`BIND_TICKS`] — `None` where that is not below
+    /// [`shield::REST_MPS`] (ticks shorter than 75 ms): there it cannot
+    /// withdraw.
+    pub fn speed(p: &Params) -> Option<f64> {
+        let v = 1.5 * STILL_M / (BIND_TICKS as f64 * p.tick_s);
+        (v < shield::REST_MPS).then_some(v)
+    }
+
+    /// The command (m/s²) that creeps on from `v`: to [`Self::speed`] in a
+    /// tick, where a command is applied for one tick (lockstep, `lag` 1);
+    /// where it may be applied for up to `lag` ticks (real time: the world
+    /// keeps the latest it has), gently enough that it never passes
+    /// [`shield::REST_MPS`] meanwhile.
+    pub fn command(v: f64, lag: u64, p: &Params) -> Option<f64> {
+        let speed = Self::speed(p)?;
+        let u = (speed - v) / p.tick_s;
+        Some(if lag > 1 {
+            let most = 0.9 * (shield::REST_MPS - speed) / ((lag - 1) as f64 * p.tick_s);
+            u.clamp(-most, most)
+        } else {
+            u.clamp(-p.b_max_mps2, p.a_max_mps2)
+        })
     }
 
     /// The room (m before its line) it needs to start: the creep until it
-    /// is released, a binding's span more, and [`WITHDRAW_STOP_M`].
-    pub fn room(lag: u64, p: &Params) -> f64 {
+    /// is released, a binding's span more, and [`WITHDRAW_STOP_M`]; `None`
+    /// where it cannot withdraw.
+    pub fn room(lag: u64, p: &Params) -> Option<f64> {
         let ticks = FORGET_TICKS + 1 + lag + 2 * BIND_TICKS;
-        Self::speed(p) * ticks as f64 * p.tick_s + WITHDRAW_STOP_M
+        Some(Self::speed(p)? * ticks as f64 * p.tick_s + WITHDRAW_STOP_M)
     }
 }
 

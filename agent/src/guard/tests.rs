@@ -273,14 +273,24 @@ fn a_withdrawing_vehicle_shows_itself_unbound_within_the_room_it_has() {
     // the whole withdrawal fits between its mark and its line
     let (m, road) = run(include_str!("../../../scenarios/b3d/jnc02.toml"), "jnc02");
     let p = m.scenario.params;
-    let v = Withdrawal::speed(&p);
+    let v = Withdrawal::speed(&p).expect("ticks of 0.1 s let it withdraw");
     assert!(v * BIND_TICKS as f64 * p.tick_s > STILL_M);
     // creeping, it counts as at rest: stoppable wherever it is before its
     // line, so it never gives up its chance to stop before it is released
     assert!(v < shield::REST_MPS);
     assert!(shield::stoppable(WITHDRAW_STOP_M, v, &p));
     for lag in [1, 3] {
-        let room = Withdrawal::room(lag, &p);
+        let room = Withdrawal::room(lag, &p).expect("room");
+        // applied for up to `lag` ticks, a creep command never passes
+        // REST_MPS
+        let mut speed = 0.0_f64;
+        for _ in 0..200 {
+            let u = Withdrawal::command(speed, lag, &p).expect("a command");
+            for _ in 0..lag {
+                speed = (speed + u * p.tick_s).max(0.0);
+                assert!(speed < shield::REST_MPS, "lag {lag}: {speed} m/s");
+            }
+        }
         assert!(
             room < 0.1 * BIND_MARK_M,
             "lag {lag}: {room} m from the line"
@@ -309,4 +319,15 @@ fn a_withdrawing_vehicle_shows_itself_unbound_within_the_room_it_has() {
         b.publish(k, s, zones);
     }
     assert!(b.shows_bound(zones));
+}
+
+#[test]
+fn ticks_too_short_for_a_creep_below_rest_allow_no_withdrawal() {
+    let (m, _) = run(include_str!("../../../scenarios/b3d/jnc02.toml"), "jnc02");
+    let mut p = m.scenario.params;
+    p.tick_s = 0.05;
+    assert_eq!(Withdrawal::speed(&p), None);
+    assert_eq!(Withdrawal::room(1, &p), None);
+    p.tick_s = 0.08;
+    assert!(Withdrawal::speed(&p).is_some_and(|v| v < shield::REST_MPS));
 }
