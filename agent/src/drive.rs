@@ -342,27 +342,26 @@ pub async fn run(
         let through = chain
             .last()
             .map(|z| k + guard::ticks_to_drive(z.member.exit + p.length_m - odom.s, odom.v, &p));
-        let barred: Vec<(usize, f64, f64)> = known
+        // (each other vehicle bound at its line, with the first tick it may
+        // pass it: also for the withdrawal below)
+        let waiting: Vec<(u64, &Known)> = known
             .iter()
             .filter(|kn| kn.beacon.id != me)
-            .filter(|kn| {
-                through.is_some_and(|th| guard.barred_until(kn, k).is_some_and(|until| until > th))
-            })
-            .map(|kn| (kn.beacon.route as usize, kn.beacon.entered_at, kn.beacon.s))
+            .filter_map(|kn| Some((guard.barred_until(kn, k)?, kn)))
+            .collect();
+        let barred: Vec<&Known> = waiting
+            .iter()
+            .filter(|&&(until, _)| through.is_some_and(|th| until > th))
+            .map(|&(_, kn)| kn)
             .collect();
         // (and every vehicle queued in one file behind it, on its route or
         // another of its lane: jnc02's south-through queued behind a
         // south-left head bound at its line came first in the west arm's
         // order, and the west head waited for it by its order for 48 s)
         let held_by_turn = |kn: &Known| {
-            let r = kn.beacon.route as usize;
-            barred.iter().any(|&(route, entered, s)| {
-                kn.beacon.entered_at >= entered
-                    && (r == route
-                        || (road.entry_lane(r) == road.entry_lane(route)
-                            && road
-                                .one_file_until(r, route)
-                                .is_some_and(|until| s <= until)))
+            barred.iter().any(|b| {
+                let route = b.beacon.route as usize;
+                guard::queued_behind(&road, kn, route, b.beacon.entered_at, b.beacon.s)
             })
         };
         let mut snapshot: Vec<Observed> = known
@@ -649,13 +648,15 @@ pub async fn run(
         // turn, one arm's head stood 20–56 s in 5 of the 7 stuck runs of
         // jnc02's goal grid (long drain, at 59466db).
         let line = next_line(&my_zones, odom.s);
-        let out_of_turn = line.is_some_and(|l| {
-            binding.bound_at(l)
-                && my_zones
-                    .iter()
-                    .filter(|z| (z.member.line - l).abs() < 1e-9)
-                    .any(|z| !turns.in_turn(k, turns.colour(z.zone, z.member.class)))
+        let colours: Vec<usize> = line.map_or_else(Vec::new, |l| {
+            my_zones
+                .iter()
+                .filter(|z| (z.member.line - l).abs() < 1e-9)
+                .map(|z| turns.colour(z.zone, z.member.class))
+                .collect()
         });
+        let out_of_turn = line.is_some_and(|l| binding.bound_at(l))
+            && colours.iter().any(|&c| !turns.in_turn(k, c));
         let room = line.map_or(0.0, |l| l - odom.s);
         // Not into a chain it could not leave: a vehicle ahead of it in its
         // lane whose next line is further on may still stop there, and
@@ -693,31 +694,17 @@ pub async fn run(
         // jnc02 (drop 0 delay 5 seed 1, drop 0.7 delay 5 seed 1, 600 s
         // drain). Vehicles queued in one file behind such a head wait with
         // it.
-        let my_turn = line.and_then(|l| {
-            my_zones
-                .iter()
-                .filter(|z| (z.member.line - l).abs() < 1e-9)
-                .map(|z| turns.next_start(k + guard.lag, turns.colour(z.zone, z.member.class)))
-                .max()
-        });
-        let waiting: Vec<(u64, f64, &Known)> = known
+        let my_turn = colours
             .iter()
-            .filter(|kn| kn.beacon.id != me)
-            .filter_map(|kn| Some((guard.barred_until(kn, k)?, kn.beacon.entered_at, kn)))
-            .collect();
+            .map(|&c| turns.next_start(k + guard.lag, c))
+            .max();
         let own_entered = own_last.as_ref().map_or(f64::INFINITY, |b| b.entered_at);
         let waits_sooner = |kn: &Known| {
             let Some(mine) = my_turn else { return false };
-            waiting.iter().any(|&(until, entered, w)| {
-                let sooner = (until, entered, &w.beacon.id) < (mine, own_entered, &me);
-                let wr = w.beacon.route as usize;
-                let behind = w.beacon.id == kn.beacon.id
-                    || (kn.beacon.entered_at > entered
-                        && road.entry_lane(kn.beacon.route as usize) == road.entry_lane(wr)
-                        && road
-                            .one_file_until(kn.beacon.route as usize, wr)
-                            .is_some_and(|until_m| w.beacon.s <= until_m));
-                sooner && behind
+            waiting.iter().any(|&(until, w)| {
+                let (route, entered) = (w.beacon.route as usize, w.beacon.entered_at);
+                (until, entered, &w.beacon.id) < (mine, own_entered, &me)
+                    && guard::queued_behind(&road, kn, route, entered, w.beacon.s)
             })
         };
         let withdrawn = withdrawal.released(k, guard.lag);

@@ -355,11 +355,8 @@ impl Binding {
             self.still.pop_front();
         }
         self.lines.retain(|&l| l > s);
-        if let (Some(&(k1, _)), Some(line)) = (self.still.front(), next_line(zones, s)) {
-            if k1 + BIND_TICKS <= k
-                && in_band(line, s)
-                && !self.lines.iter().any(|&l| (l - line).abs() < 1e-9)
-            {
+        if let (true, Some(line)) = (self.shows_bound(zones), next_line(zones, s)) {
+            if !self.bound_at(line) {
                 self.lines.push(line);
             }
         }

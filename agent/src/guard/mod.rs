@@ -228,11 +228,10 @@ impl Shield<'_> {
             let held = if withdrawing {
                 // at rest (below REST_MPS) it is stoppable anywhere before
                 // its line; the creep keeps it there
-                let stop = shield::hold_back(x, odom.v, u, p);
                 Withdrawal::command(odom.v, self.lag, p)
                     .filter(|_| x > WITHDRAW_STOP_M)
                     .map(|creep| u.min(creep))
-                    .or(stop)
+                    .or_else(|| shield::hold_back(x, odom.v, u, p))
             } else if to_mark {
                 shield::hold(x - (BIND_MARK_M - shield::STOP_MARGIN_M), odom.v, u, p)
                     .or_else(|| shield::hold_back(x, odom.v, u, p))
@@ -258,6 +257,18 @@ impl Shield<'_> {
         }
         Shielded { u, holds, stale }
     }
+}
+
+/// Whether `kn` is queued in one file behind a vehicle on `route` that
+/// entered the network at `entered` and stands at `s`: on its route or
+/// another of its entry lane, entered no earlier, with `s` still within
+/// the stretch the two keep one file ([`RunRoad::one_file_until`]: without
+/// end on one route, `None` across lanes), so it cannot pass that vehicle.
+pub fn queued_behind(road: &RunRoad, kn: &Known, route: usize, entered: f64, s: f64) -> bool {
+    kn.beacon.entered_at >= entered
+        && road
+            .one_file_until(kn.beacon.route as usize, route)
+            .is_some_and(|until| s <= until)
 }
 
 /// Where a vehicle bound by its turn is released from it: at a line past

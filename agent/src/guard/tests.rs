@@ -150,8 +150,7 @@ fn a_route_that_shares_its_entry_lane_waits_for_the_lanes_other_routes_too() {
     assert!(d.released());
     // and everyone out releases it too
     let mut all = Drained::new(shared, &m, &road);
-    let everyone: Vec<Known> = m.demand.iter().map(|a| at(&m, &a.id, 1e4)).collect();
-    all.observe(&everyone, &road, &p);
+    all.observe(&everyone_out(&m), &road, &p);
     assert!(all.released());
 }
 
@@ -169,7 +168,7 @@ fn a_junction_is_quiet_only_after_hearing_it_long_enough() {
     let p = m.scenario.params;
     let cell_m = m.scenario.sensing.cell_m;
     let mut q = Quiet::new(1, &road, cell_m);
-    let all: BTreeSet<(i64, i64)> = q.cells.iter().copied().collect();
+    let all = q.cells.clone();
     assert!(!all.is_empty(), "route 0's path to its zone has cells");
     // heard from tick 10 on, every cell of the other road watched
     for k in 10..=110 {
